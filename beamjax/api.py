@@ -116,8 +116,7 @@ def _solve_static(scene, model, sink, progress):
 
 def _initial_block(model, settings, recorder):
     """Step 0 of a transient solve (the state at rest at t = 0), as `solve_dynamic` stores it."""
-    st, k = _dynamic.initial_state(model, settings)
-    kin, strain, pot = _dynamic._energies_np(model, st)
+    st, k, (kin, strain, pot) = _dynamic.start(model, settings)
     q, lam = model.split(np.asarray(st.z))
     return recorder.block({
         "t": np.asarray(st.t)[None], "q": q[None], "kinetic": kin[None], "strain": strain[None],

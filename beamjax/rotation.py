@@ -109,15 +109,20 @@ def coefficients(t2):
         (tc * s - 2.0 * one_minus_cos) / (2.0 * tc2 * tc2),
         (3.0 * s - tc * (2.0 + co)) / (2.0 * tc2 * tc2 * tc),
     )
-    series = []
-    for col in _SERIES.T:  # Horner, one series at a time
-        acc = jnp.full_like(ts2, col[-1])
-        for a in col[-2::-1]:
-            acc = acc * ts2 + float(a)  # a Python float: weakly typed, keeps float32
-        series.append(acc)
+    # Horner for the five series at once (a trailing axis of 5: a few vector operations instead
+    # of 5 x 15 scalar ones, which is what tracing and compiling every element kernel pays for)
+    table = jnp.asarray(_SERIES, ts2.dtype)  # float32 inputs keep float32 coefficients
+    x = ts2[..., None]
+    acc = jnp.broadcast_to(table[-1], x.shape[:-1] + (5,))
+    for k in range(SERIES_TERMS - 2, -1, -1):
+        acc = acc * x + table[k]
+    series = [acc[..., i] for i in range(5)]
     c1, c2, c3, dc2, dc3 = (jnp.where(small, a, b) for a, b in zip(series, closed))
     c4 = -dc2 / c2
     return c1, c2, c3, c4, dc2, dc3
+
+
+_SKEW_INDEX = np.array([[6, 5, 1], [2, 6, 3], [4, 0, 6]])  # into [a0, a1, a2, -a0, -a1, -a2, 0]
 
 
 def skew(a):
@@ -130,14 +135,8 @@ def skew(a):
         (3, 3) matrix.
     """
     a = jnp.asarray(a)
-    z = jnp.zeros_like(a[0])
-    return jnp.array(
-        [
-            [z, -a[2], a[1]],
-            [a[2], z, -a[0]],
-            [-a[1], a[0], z],
-        ]
-    )
+    # entries of [a, -a, 0] in the pattern of skew(a): one gather, not nine scalar ops
+    return jnp.concatenate([a, -a, jnp.zeros_like(a[:1])])[_SKEW_INDEX]
 
 
 def _skew_squared(theta, t2):
@@ -280,7 +279,7 @@ def rescale(theta):
     return _rescaled(_float(theta))[1]
 
 
-def rescale_rates(theta, theta_dot, theta_ddot):
+def rescale_rates(theta, theta_dot, theta_ddot, *more_ddots):
     """Rescale a rotation vector and its first two time derivatives (F36).
 
     ``theta*`` as in :func:`rescale`;
@@ -292,22 +291,23 @@ def rescale_rates(theta, theta_dot, theta_ddot):
     inputs are returned unchanged.
 
     Args:
-        theta: (3,) rotation vector (rad); theta_dot: (3,) (rad/s); theta_ddot: (3,) (rad/s^2).
+        theta: (3,) rotation vector (rad); theta_dot: (3,) (rad/s); theta_ddot: (3,) (rad/s^2);
+        more_ddots: further (3,) second-derivative-like vectors rescaled by the same rule (the
+            generalized-α acceleration variable), sharing the rotation operators.
 
     Returns:
-        (theta*, theta_dot*, theta_ddot*), each (3,).
+        (theta*, theta_dot*, theta_ddot*, *more_ddots*), each (3,).
     """
     theta = _float(theta)
     theta_dot = _float(theta_dot)
-    theta_ddot = _float(theta_ddot)
     big, theta_s = _rescaled(theta)
     t_inv_s = tangent_inv(theta_s)
     T = tangent(theta)
     td_s = t_inv_s @ (T @ theta_dot)
-    omega_dot = T @ theta_ddot + tangent_derivative(theta, theta_dot) @ theta_dot
-    tdd_s = t_inv_s @ (omega_dot - tangent_derivative(theta_s, td_s) @ td_s)
-    return (
-        theta_s,
-        jnp.where(big, td_s, theta_dot),
-        jnp.where(big, tdd_s, theta_ddot),
-    )
+    # T_dot theta_dot - T_dot* theta_dot*, common to every second derivative
+    gyro = tangent_derivative(theta, theta_dot) @ theta_dot - tangent_derivative(theta_s, td_s) @ td_s
+    ddots = []
+    for dd in (theta_ddot,) + more_ddots:
+        dd = _float(dd)
+        ddots.append(jnp.where(big, t_inv_s @ (T @ dd + gyro), dd))
+    return (theta_s, jnp.where(big, td_s, theta_dot), *ddots)

@@ -210,8 +210,7 @@ def _step(model, st, h, coefs, k, settings):
     z = implicit_root(_step_system, res.q, args)
     q, lam = model.split(z)
     v, acc, a_new = _rates_of(model, st, h, coefs, q)
-    th, thd, thdd = jax.vmap(rescale_rates)(q[:, 3:], v[:, 3:], acc[:, 3:])
-    _, _, tha = jax.vmap(rescale_rates)(q[:, 3:], v[:, 3:], a_new[:, 3:])
+    th, thd, thdd, tha = jax.vmap(rescale_rates)(q[:, 3:], v[:, 3:], acc[:, 3:], a_new[:, 3:])
     q = q.at[:, 3:].set(th)
     v = v.at[:, 3:].set(thd)
     acc = acc.at[:, 3:].set(thdd)
@@ -219,9 +218,10 @@ def _step(model, st, h, coefs, k, settings):
     return DynamicState(t=st.t + h, z=model.merge(q, lam), v=v, acc=acc, a=a_new), res
 
 
-def _advance(model, st, h_nominal, coefs, k, settings):
+def _advance(model, st, h_nominal, coefs, k, settings, active=True):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
+    ``active`` False: nothing is computed (the state comes back unchanged, ok False).
     Returns (state, iterations, residual, ok). With ``settings.differentiable`` (traced solves,
     `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut sub-steps
     (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path that a
@@ -248,7 +248,8 @@ def _advance(model, st, h_nominal, coefs, k, settings):
         new, r = _step(model, st, jnp.asarray(h_nominal, st.t.dtype), coefs, k, settings)
         good = r.status <= ROUNDOFF
         return jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations, r.residual, good
-    init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype), jnp.asarray(True))
+    init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype),
+            jnp.asarray(active))
     out = jax.lax.while_loop(cond, body, init)
     s, _, _, its, res, ok = out
     return s, its, res, ok
@@ -275,21 +276,28 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
 
         def inner(_, c):
             s, ok, its, res = c
-            s2, it2, res2, ok2 = jax.lax.cond(
-                ok, lambda: _advance(model, s, h, coefs, k, settings),
-                lambda: (s, jnp.int32(0), res, jnp.asarray(False)))
+            if settings.differentiable:
+                s2, it2, res2, ok2 = jax.lax.cond(
+                    ok, lambda: _advance(model, s, h, coefs, k, settings),
+                    lambda: (s, jnp.int32(0), res, jnp.asarray(False)))
+            else:  # the cut loop runs no pass when not ok: no lax.cond around the step (a step
+                # inside a conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum)
+                s2, it2, res2, ok2 = _advance(model, s, h, coefs, k, settings, ok)
+                res2 = jnp.where(ok, res2, res)
             return s2, ok & ok2, its + it2, res2
 
-        st2, ok2, its, res = jax.lax.fori_loop(
-            0, settings.every, inner, (st, active, jnp.int32(0), jnp.asarray(0.0, st.t.dtype)))
-        kin, strain, pot = _energies(model, st2)
-        out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "residual": res,
-               "kinetic": kin, "strain": strain, "potential": pot, "valid": ok2}
+        c0 = (st, active, jnp.int32(0), jnp.asarray(0.0, st.t.dtype))
+        st2, ok2, its, res = inner(0, c0) if settings.every == 1 else jax.lax.fori_loop(0, settings.every, inner, c0)
+        out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "residual": res, "valid": ok2}
         failed = active & ~ok2
         return (st2, ok & ~failed), out
 
     (st, ok), outs = jax.lax.scan(one_output, (st, ok), jnp.arange(settings.chunk))
-    return st, ok, outs
+    # energies of the stored states after the time loop, vectorized over the chunk (inside the
+    # loop, the strain energy made each step ≈ 0.5 ms slower on XLA:CPU, 2 x 16 bi-pendulum)
+    kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, DynamicState(t=t, z=z, v=v, acc=v, a=v)))(
+        outs["t"], outs["z"], outs["v"])
+    return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
 
 run_chunk = eqx.filter_jit(_run_chunk)
@@ -320,7 +328,24 @@ def _initial_state(model, settings: DynamicSettings):
     return st, k
 
 
-initial_state = eqx.filter_jit(_initial_state)
+@eqx.filter_jit
+def _start(model, settings: DynamicSettings):
+    """``(state, k, (kinetic, strain, potential))`` at t = 0: one compiled program for the
+    initial state and its energies (a separate program for the energies cost ≈ 1 s to compile)."""
+    st, k = _initial_state(model, settings)
+    return st, k, _energies(model, st)
+
+
+def initial_state(model, settings: DynamicSettings):
+    """The state at rest at t = 0 and the joints' scaling k (FORMULATION §7–8), compiled."""
+    st, k, _ = _start(model, settings)
+    return st, k
+
+
+def start(model, settings: DynamicSettings):
+    """``(state, k, energies)`` at t = 0, energies as numpy ``(kinetic, strain, potential)``."""
+    st, k, energies = _start(model, settings)
+    return st, k, tuple(np.asarray(e) for e in energies)
 
 
 def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable] = None,
@@ -342,7 +367,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     import time as _time
 
     t0 = _time.perf_counter()
-    st, k = initial_state(model, settings)
+    st, k, (kin, strain, pot) = start(model, settings)
     n_out_total = settings.n_steps // settings.every
     ok = jnp.asarray(True)
     lists = {key: [] for key in ("t", "q", "v", "iterations", "residual", "kinetic", "strain", "potential", "lam")}
@@ -353,7 +378,6 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         lists["iterations"].append(its), lists["residual"].append(res)
         lists["kinetic"].append(kin), lists["strain"].append(strain), lists["potential"].append(pot)
 
-    kin, strain, pot = _energies_np(model, st)
     record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None], np.zeros(1, np.int32),
            np.zeros(1), kin[None], strain[None], pot[None])
     done, compile_s, status, message = 0, 0.0, "success", ""
@@ -479,12 +503,3 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
              "potential": pot0, "valid": jnp.asarray(True)}
     full = {key: jnp.concatenate([jnp.asarray(first[key])[None], outs[key]]) for key in first}
     return Trajectory(k=k, **full)
-
-
-@eqx.filter_jit
-def _energies_jit(model, st):
-    return _energies(model, st)
-
-
-def _energies_np(model, st):
-    return tuple(np.asarray(e) for e in _energies_jit(model, st))
