@@ -51,6 +51,7 @@ __all__ = [
     "element_tangent",
     "element_residual_and_tangent",
     "element_section_forces",
+    "reference_translational_stiffness",
 ]
 
 QUADRATURES = ("reduced", "full")
@@ -448,3 +449,30 @@ def element_tangent(X_e, E_e, q_e, D, quadrature="reduced", method="analytic"):
     (F26). Both agree to round-off.
     """
     return element_residual_and_tangent(X_e, E_e, q_e, D, quadrature, method)[1]
+
+
+def reference_translational_stiffness(X_e, E_e, D, quadrature="reduced"):
+    """Diagonal of the translational blocks of ``k_T`` at the reference state (q = 0), (2, 3).
+
+    At q = 0 the section forces vanish, so ``k_T = k_M`` (F26) and its ``u_a u_a`` block is
+    ``ell sum_g w_g N_a'^2 H_0^T D H_0`` with ``H_0`` (9, 3) the ``delta x0'`` column of ``H``
+    (F24): the diagonal costs one 9x9 quadratic form per Gauss point, not a 12x12 tangent (the
+    scaling of the augmented Lagrangian, FORMULATION §8, needs only this).
+
+    Args:
+        X_e (2, 3), E_e (2, 3, 3), D (9, 9): see the module docstring; quadrature as
+        :func:`element_residual`.
+
+    Returns:
+        (2, 3): ``k_T[u_a, u_a]`` diagonal entries per node (force/length).
+    """
+    zetas, weights = quadrature_rule(quadrature)
+    D = _float(D)
+    nodes = _nodes(X_e, E_e, jnp.zeros(12, D.dtype))
+    out = jnp.zeros((2, 3), D.dtype)
+    for zeta, w in zip(zetas, weights):
+        _, f = _gauss_point(nodes, zeta)
+        H0 = _H(f)[:, 0]  # (9, 3)
+        quad = jnp.sum(H0 * (D @ H0), axis=0)  # diag(H0^T D H0)
+        out = out + w * nodes["ell"] * (f["dN"] ** 2)[:, None] * quad[None, :]
+    return out

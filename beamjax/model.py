@@ -778,19 +778,18 @@ class Model(eqx.Module):
         """Constraint forces kλ of every joint: tuple of (n_c,) arrays (scene order)."""
         return tuple(k * lam[j, : jt.n_constraints] for j, jt in enumerate(self.joints))
 
-    def translational_stiffness_scale(self, z=None):
+    def translational_stiffness_scale(self):
         """Mean |diag| of K_t over the translational DOFs (force/length): the scaling of §8.
 
-        The diagonal of the assembled element stiffness (k_M + k_G) at state ``z`` (default the
-        reference state), nodes summed over their elements; joints, loads and inertia do not
-        enter (the scale is a property of the structure)."""
-        q = jnp.zeros((self.n_nodes, 6), self.X.dtype) if z is None else self.split(z)[0]
-        X_e, E_e, q_e = self._element_data(q)
-        _, k_e = jax.vmap(
-            lambda x, e, qq, d: _element.element_residual_and_tangent(x, e, qq, d, self.quadrature, self.tangent)
-        )(X_e, E_e, q_e, self.D)
-        diag = jnp.diagonal(k_e, axis1=-2, axis2=-1)  # (n_el, 12)
-        return jnp.mean(jnp.abs(self._scatter_elements(diag)[:, :3]))
+        The diagonal of the assembled element stiffness at the reference state (there
+        K_t = k_M; `beamjax.element.reference_translational_stiffness`), nodes summed over their
+        elements; joints, loads and inertia do not enter (the scale is a property of the
+        structure)."""
+        c = self.connectivity.array
+        diag = jax.vmap(lambda x, e, d: _element.reference_translational_stiffness(x, e, d, self.quadrature))(
+            self.X[c], self.triads[c], self.D)  # (n_el, 2, 3)
+        nodal = jnp.zeros((self.n_nodes, 3), diag.dtype).at[c[:, 0]].add(diag[:, 0]).at[c[:, 1]].add(diag[:, 1])
+        return jnp.mean(jnp.abs(nodal))
 
 
 # ----------------------------------------------------------------------------------------------

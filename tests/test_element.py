@@ -23,6 +23,7 @@ from beamjax.element import (
     element_strains,
     element_tangent,
     quadrature_rule,
+    reference_translational_stiffness,
 )
 from beamjax.rotation import exp_map
 
@@ -400,6 +401,20 @@ def test_reference_tangent_has_six_rigid_body_modes(quadrature, curved):
         np.testing.assert_allclose(k @ np.tile(np.concatenate([a, 0 * a]), 2), 0, atol=1e-12 * w.max())
         rot = np.concatenate([np.cross(a, X[0]), a, np.cross(a, X[1]), a])
         np.testing.assert_allclose(k @ rot, 0, atol=1e-12 * w.max())
+
+
+@pytest.mark.parametrize("curved", [False, True])
+@pytest.mark.parametrize("quadrature", QUADS)
+def test_reference_translational_stiffness_is_the_tangent_diagonal(quadrature, curved):
+    """The closed-form diagonal (ell sum w N'^2 diag(H0^T D H0)) equals the translational
+    diagonal entries of the full tangent at q = 0, straight and curved-twisted elements."""
+    rng = np.random.default_rng(7)
+    X, E = _element(rng, curved=curved)
+    D = _spd(rng)
+    k = np.asarray(element_tangent(X, E, np.zeros(12), D, quadrature))
+    want = np.diagonal(k).reshape(2, 6)[:, :3]
+    got = np.asarray(reference_translational_stiffness(X, E, D, quadrature))
+    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
 
 
 def test_section_forces_and_zeta():
