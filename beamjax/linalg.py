@@ -18,8 +18,11 @@ Vectors
 
 Solver
     :func:`band_factor` is a block LU factorization ``A = L U`` (``L`` unit block lower triangular,
-    ``U`` block upper triangular, both of block half-bandwidth ``w``) **without pivoting across
-    blocks** and with partial pivoting *inside* each ``b x b`` diagonal (pivot) block. It is one
+    ``U`` block upper triangular) **without pivoting across pivot blocks** and with partial
+    pivoting *inside* each pivot block. The pivot blocks are ``g`` consecutive blocks
+    (``g = max(w, ceil(PIVOT_ORDER / b))``, 2 for the usual b = 6, w <= 2), so the factored matrix
+    is block tridiagonal in blocks of ``g b``: on XLA:CPU a scan step costs a few µs whatever its
+    size, and halving the steps is worth the larger blocks. It is one
     ``lax.scan`` over block rows carrying the trailing ``w x w`` window of the Schur complement:
     ``O(n_blocks w^2 b^3)`` flops, ``O(n_blocks w b^2)`` memory, compile time independent of
     ``n_blocks``. :func:`band_solve` / :func:`band_solve_transpose` are ``O(n_blocks w b^2)`` scans.
@@ -27,8 +30,9 @@ Solver
     ``jax.lax.custom_linear_solve`` (a JVP or a VJP costs one extra solve with the same factors).
 
 Requirement (stability / existence of the factorization)
-    Without inter-block pivoting the factorization exists iff every *leading principal block
-    submatrix* ``A[:k*b, :k*b]`` (k = 1..n_blocks) is nonsingular. This holds for SPD (or
+    Without pivoting across pivot blocks the factorization exists iff every *leading principal
+    submatrix* ``A[:k*g*b, :k*g*b]`` at a pivot-block boundary is nonsingular (implied by the
+    same condition at every block boundary, the rule stated here). This holds for SPD (or
     diagonally dominant) matrices, for stiffness + mass (dynamics), and for saddle-point systems
     ``[[K, B^T], [B, 0]]`` when each multiplier block comes after the nodes it couples *and* no set
     of node blocks forms a free (unsupported) body before the multiplier block that grounds it.
@@ -47,6 +51,8 @@ Dense fallback
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -54,6 +60,7 @@ import numpy as np
 from jax import lax
 
 __all__ = [
+    "PIVOT_ORDER",
     "BandFactors",
     "assemble_band",
     "band_factor",
@@ -66,6 +73,13 @@ __all__ = [
     "dense_solve",
     "solve",
 ]
+
+
+#: The factorization groups consecutive blocks into pivot blocks of at least this order (and at
+#: least w blocks, so the grouped matrix is block tridiagonal): on XLA:CPU a step of the
+#: factorization's scan costs a few µs whatever its size, so fewer, larger pivot blocks are
+#: faster (2 x 16 bi-pendulum, b = 6, w = 2: factor + solve 238 -> 150 µs; 2 x 128: 1.6 -> 1.0 ms).
+PIVOT_ORDER = 12
 
 
 # ----------------------------------------------------------------------------------------------
@@ -395,7 +409,9 @@ class BandFactors(eqx.Module):
         max_pivot: () largest ``|diag|``.
         finite: () bool, all factors finite.
 
-    Zero-fill beyond the matrix (``k + 1 + r >= n``) is kept as zeros.
+    Zero-fill beyond the matrix (``k + 1 + r >= n``) is kept as zeros. The factors are those of
+    the *grouped* matrix (``group`` consecutive blocks per pivot block, see :func:`band_factor`):
+    ``n = ceil(n_blocks / group)`` pivot blocks of order ``group * block``.
     """
 
     lu: jax.Array
@@ -405,6 +421,9 @@ class BandFactors(eqx.Module):
     min_pivot: jax.Array
     max_pivot: jax.Array
     finite: jax.Array
+    n_blocks: int = eqx.field(static=True, default=0)  # of the matrix that was factored
+    block: int = eqx.field(static=True, default=0)  # its block size b
+    group: int = eqx.field(static=True, default=1)  # blocks per pivot block (see band_factor)
 
     @property
     def pivot_ratio(self) -> jax.Array:
@@ -448,6 +467,49 @@ def band_factor(band) -> BandFactors:
     band = jnp.asarray(band)
     if not jnp.issubdtype(band.dtype, jnp.inexact):
         band = band.astype(float)
+    g = _group_size(w, b)
+    factors = _factor(_group_band(band, g))
+    return dataclasses.replace(factors, n_blocks=n_blocks, block=b, group=g)
+
+
+def _group_size(w: int, b: int) -> int:
+    """Blocks per pivot block: at least ``w`` (so that the grouped matrix is block tridiagonal)
+    and pivot blocks of order >= ``PIVOT_ORDER``."""
+    return max(w, -(-PIVOT_ORDER // b), 1)
+
+
+def _group_band(band, g: int):
+    """(n_blocks, 2w+1, b, b) -> the same matrix in blocks of g b: (ceil(n_blocks/g), 2W+1, gb, gb)
+    with W = ceil(w/g); the matrix is padded with identity blocks up to a multiple of g."""
+    n_blocks, w, b = _band_shape(band)
+    if g == 1:
+        return band
+    n_g, W = -(-n_blocks // g), -(-w // g)
+    eye = jnp.broadcast_to(jnp.eye(b, dtype=band.dtype), (n_g * g - n_blocks, 2 * w + 1, b, b))
+    pad = eye * (np.arange(2 * w + 1) == w)[None, :, None, None]
+    bandp = jnp.concatenate([band, pad, jnp.zeros((1, 2 * w + 1, b, b), band.dtype)], axis=0)
+    # block (g I + a, g (I + D) + c) of the grouped slot (I, D): band[g I + a, w + g D + c - a]
+    I, D, a, c = np.ix_(np.arange(n_g), np.arange(-W, W + 1), np.arange(g), np.arange(g))
+    row, col = g * I + a, g * (I + D) + c
+    slot = w + col - row
+    inside = (row < n_blocks) & (col >= 0) & (col < n_blocks)  # slots outside A are ignored
+    valid = (np.abs(slot - w) <= w) & (inside | (row == col))  # padding: identity blocks
+    row = np.where(valid, row, n_g * g)  # the zero block
+    slot = np.where(valid, slot, 0)
+    blocks = bandp[row, slot]  # (n_g, 2W+1, g, g, b, b)
+    return blocks.transpose(0, 1, 2, 4, 3, 5).reshape(n_g, 2 * W + 1, g * b, g * b)
+
+
+def _group_vector(rb, g: int):
+    """(n_blocks, b) -> (ceil(n_blocks/g), g b), zero padded."""
+    n_blocks, b = rb.shape
+    n_g = -(-n_blocks // g)
+    return jnp.pad(rb, ((0, n_g * g - n_blocks), (0, 0))).reshape(n_g, g * b)
+
+
+def _factor(band) -> BandFactors:
+    """The block LU of :func:`band_factor` on ``band`` as given (no grouping)."""
+    n_blocks, w, b = _band_shape(band)
     dtype = band.dtype
     k = np.arange(n_blocks)
     enters = (k + w < n_blocks)[:, None, None, None]  # row/col k+w exists
@@ -514,9 +576,15 @@ def band_solve(factors: BandFactors, rhs) -> jax.Array:
     Returns:
         x in the shape of ``rhs``. Cost O(n_blocks w b^2).
     """
-    n_blocks, w, b = _factors_shape(factors)
-    rb, restore = _blocked(rhs, n_blocks, b)
+    rb, restore = _blocked(rhs, factors.n_blocks, factors.block)
     rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
+    x = _solve(factors, _group_vector(rb, factors.group))
+    return restore(x.reshape(-1, factors.block)[: factors.n_blocks])
+
+
+def _solve(factors: BandFactors, rb):
+    """``A x = rb`` on the grouped blocks: rb (n, B) -> x (n, B)."""
+    n_blocks, w, b = _factors_shape(factors)
     pending0, entering = _pad_tail(rb, w)
 
     def forward(P, inputs):
@@ -534,7 +602,7 @@ def band_solve(factors: BandFactors, rhs) -> jax.Array:
 
     X0 = jnp.zeros((w, b), y.dtype)
     _, x = lax.scan(backward, X0, (y, factors.lu, factors.perm, factors.upper), reverse=True)
-    return restore(x)
+    return x
 
 
 def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
@@ -550,9 +618,15 @@ def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
     Returns:
         x in the shape of ``rhs``. Cost O(n_blocks w b^2).
     """
-    n_blocks, w, b = _factors_shape(factors)
-    rb, restore = _blocked(rhs, n_blocks, b)
+    rb, restore = _blocked(rhs, factors.n_blocks, factors.block)
     rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
+    x = _solve_transpose(factors, _group_vector(rb, factors.group))
+    return restore(x.reshape(-1, factors.block)[: factors.n_blocks])
+
+
+def _solve_transpose(factors: BandFactors, rb):
+    """``A^T x = rb`` on the grouped blocks: rb (n, B) -> x (n, B)."""
+    n_blocks, w, b = _factors_shape(factors)
     pending0, entering = _pad_tail(rb, w)
 
     def forward(P, inputs):
@@ -570,7 +644,7 @@ def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
 
     X0 = jnp.zeros((w, b), z.dtype)
     _, x = lax.scan(backward, X0, (z, factors.lower), reverse=True)
-    return restore(x)
+    return x
 
 
 # ----------------------------------------------------------------------------------------------

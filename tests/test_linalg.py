@@ -198,20 +198,32 @@ def test_singular_pivot_is_reported_inside_jit():
     rng = np.random.default_rng(3)
     ok, ratio, finite = _status(la.band_from_dense(saddle(rng, 3, 2), 3, 2))
     assert bool(ok) and bool(finite) and float(ratio) > 1e-6
-    # multiplier block first: its diagonal block is exactly zero -> zero pivot, inf/nan result
+    # multiplier block first: its diagonal block is exactly zero -> zero pivot, inf/nan result of
+    # the block-by-block factorization (the core, pivot blocks of b) ...
     order = [("m", (0,))] + [("n", i) for i in range(11)]
     A = saddle(rng, 3, 2, order=order)
     assert np.linalg.cond(A) < 1e6  # the matrix itself is fine; only the ordering is not
     band = la.band_from_dense(A, 3, 2)
+    core = jax.jit(la._factor)(band)
+    assert not bool(core.ok()) and not bool(core.finite) and not float(core.pivot_ratio) > 0.0  # 0 or nan
+    # ... which band_factor avoids: its pivot blocks group 4 blocks of 3 (PIVOT_ORDER = 12), and
+    # partial pivoting inside [multiplier, nodes 0-2] finds the pivots
     ok, ratio, finite = _status(band)
-    assert not bool(ok) and not bool(finite) and not float(ratio) > 0.0  # 0 or nan
+    assert la._group_size(2, 3) == 4 and bool(ok) and bool(finite)
     out = _everything(band, np.ones(36))
-    assert not np.all(np.isfinite(out["x"])) and np.all(np.isfinite(out["x_dense"]))
+    np.testing.assert_allclose(out["x"], out["x_dense"], rtol=1e-10, atol=1e-12)
     # free-free chain clamped only after its last node: the leading block (all nodes) is singular
     order = [("n", i) for i in range(11)] + [("m", (10,))]
     A = saddle(rng, 3, 2, order=order)
     assert np.linalg.matrix_rank(A[:33, :33]) == 33 - 3 and np.linalg.cond(A) < 1e6
-    ok, ratio, _ = _status(la.band_from_dense(A, 3, 2))
+    band = la.band_from_dense(A, 3, 2)
+    core = jax.jit(la._factor)(band)
+    assert not bool(core.ok()) and not float(core.pivot_ratio) > 1e-13
+    ok, ratio, _ = _status(band)  # grouped: the multiplier shares the last pivot block, solvable
+    assert bool(ok)
+    np.testing.assert_allclose(_everything(band, np.ones(36))["x"], np.linalg.solve(A, np.ones(36)), rtol=1e-9)
+    # a singular matrix (that free-free chain alone) is reported by band_factor too
+    ok, ratio, _ = _status(la.band_from_dense(A[:33, :33], 3, 2))
     assert not bool(ok) and not float(ratio) > 1e-13
 
 
@@ -363,13 +375,16 @@ def test_jvp_matches_finite_differences_and_dense():
 
 
 def _count_window_scans(jaxpr) -> int:
-    """Number of scans (at any depth) whose carry holds a (W_G, W_G, B_G, B_G) Schur window."""
+    """Number of scans (at any depth) whose carry holds the Schur window of the factorization
+    ((W, W, g B_G, g B_G) for its pivot blocks of g blocks, W = ceil(W_G / g))."""
+    g = la._group_size(W_G, B_G)
+    window = (-(-W_G // g),) * 2 + (g * B_G,) * 2
     count = 0
     for eqn in jaxpr.eqns:
         if eqn.primitive.name == "scan":
             p = eqn.params
             carries = p["jaxpr"].in_avals[p["num_consts"]:p["num_consts"] + p["num_carry"]]
-            count += any(a.shape == (W_G, W_G, B_G, B_G) for a in carries)
+            count += any(a.shape == window for a in carries)
         for value in eqn.params.values():
             for sub in value if isinstance(value, tuple) else (value,):
                 if isinstance(sub, jax.extend.core.ClosedJaxpr):
