@@ -11,7 +11,8 @@ Y; gravity −Z; N elements per link; dt = 1e-3 s, ρ∞ = 0.9, default toleranc
 
 For each N and iteration matrix ("full", "paper") the same solve runs twice: the first call
 compiles (the initial state and the time-step chunk), the second reuses the compiled programs, so
-compile = first − second and the step cost is second / steps. Targets of the issue: compile of the
+compile = first − second and the step cost is second / steps (the fastest of three compiled runs,
+with their median recorded too: on a shared host other load only adds time). Targets of the issue: compile of the
 bi-pendulum <= 15 s; one time step of the 2 x 16-element pendulum <= 300 µs; cost per step linear
 in N. Prints a table and writes ``benchmarks/results/dynamics.json``.
 
@@ -62,19 +63,23 @@ def timed(fn):
     return out, time.perf_counter() - w, time.process_time() - c
 
 
-def measure(n, kind, steps):
+def measure(n, kind, steps, repeats=3):
     model = bi_pendulum(n)
     settings = DynamicSettings(t_end=steps * DT, dt=jnp.asarray(DT), rho_inf=jnp.asarray(0.9), chunk=steps,
                                iteration_matrix=kind)
     first, w1, c1 = timed(lambda: solve_dynamic(model, settings))
-    sol, w2, c2 = timed(lambda: solve_dynamic(model, settings))
+    # the compiled solve, repeated: the fastest run (a shared host's other load only adds time)
+    runs = [timed(lambda: solve_dynamic(model, settings)) for _ in range(repeats)]
+    sol, w2, c2 = min(runs, key=lambda run: run[1])
+    w_median = sorted(run[1] for run in runs)[len(runs) // 2]
     assert sol.status == "success", sol.message
     its = sol.iterations[1:]
     tip = np.asarray(model.X[-1]) + sol.q[-1, -1, :3]
     return {
         "n_elements_per_link": n, "iteration_matrix": kind, "steps": steps, "dt": DT,
         "compile_wall_s": w1 - w2, "compile_cpu_s": c1 - c2,
-        "step_wall_s": w2 / steps, "step_cpu_s": c2 / steps,
+        "step_wall_s": w2 / steps, "step_cpu_s": c2 / steps, "step_wall_s_median": w_median / steps,
+        "repeats": repeats,
         "wall_per_simulated_second_s": w2 / (steps * DT),
         "iterations_per_step": float(np.mean(its)), "max_iterations": int(np.max(its)),
         "iteration_wall_s": w2 / float(np.sum(its)),
