@@ -19,10 +19,13 @@ Vectors
 Solver
     :func:`band_factor` is a block LU factorization ``A = L U`` (``L`` unit block lower triangular,
     ``U`` block upper triangular) **without pivoting across pivot blocks** and with partial
-    pivoting *inside* each pivot block. The pivot blocks are ``g`` consecutive blocks
-    (``g = max(w, ceil(PIVOT_ORDER / b))``, 2 for the usual b = 6, w <= 2), so the factored matrix
-    is block tridiagonal in blocks of ``g b``: on XLA:CPU a scan step costs a few µs whatever its
-    size, and halving the steps is worth the larger blocks. It is one
+    pivoting *inside* each pivot block. The pivot blocks are ``g = w`` consecutive blocks (``g = 1``
+    for ``w <= 1``), so the factored matrix is block tridiagonal in blocks of ``g b``: on XLA:CPU a
+    scan step costs a few µs whatever its size, and for ``w = 2`` (beams with joints) half the
+    steps with a 3-block instead of a 5-block window is faster (2 x 16 bi-pendulum: factor + solve
+    238 -> 150 µs; 2 x 128: 1.6 -> 1.0 ms). Grouping a ``w = 1`` matrix too would speed a single
+    solve about as much, but it quadruples the pivot-block arithmetic, which is what batched
+    (vmapped) solves pay for. It is one
     ``lax.scan`` over block rows carrying the trailing ``w x w`` window of the Schur complement:
     ``O(n_blocks w^2 b^3)`` flops, ``O(n_blocks w b^2)`` memory, compile time independent of
     ``n_blocks``. :func:`band_solve` / :func:`band_solve_transpose` are ``O(n_blocks w b^2)`` scans.
@@ -60,7 +63,6 @@ import numpy as np
 from jax import lax
 
 __all__ = [
-    "PIVOT_ORDER",
     "BandFactors",
     "assemble_band",
     "band_factor",
@@ -73,13 +75,6 @@ __all__ = [
     "dense_solve",
     "solve",
 ]
-
-
-#: The factorization groups consecutive blocks into pivot blocks of at least this order (and at
-#: least w blocks, so the grouped matrix is block tridiagonal): on XLA:CPU a step of the
-#: factorization's scan costs a few µs whatever its size, so fewer, larger pivot blocks are
-#: faster (2 x 16 bi-pendulum, b = 6, w = 2: factor + solve 238 -> 150 µs; 2 x 128: 1.6 -> 1.0 ms).
-PIVOT_ORDER = 12
 
 
 # ----------------------------------------------------------------------------------------------
@@ -473,9 +468,8 @@ def band_factor(band) -> BandFactors:
 
 
 def _group_size(w: int, b: int) -> int:
-    """Blocks per pivot block: at least ``w`` (so that the grouped matrix is block tridiagonal)
-    and pivot blocks of order >= ``PIVOT_ORDER``."""
-    return max(w, -(-PIVOT_ORDER // b), 1)
+    """Blocks per pivot block: ``w`` (the grouped matrix is block tridiagonal; module docstring)."""
+    return max(w, 1)
 
 
 def _group_band(band, g: int):

@@ -206,10 +206,10 @@ def test_singular_pivot_is_reported_inside_jit():
     band = la.band_from_dense(A, 3, 2)
     core = jax.jit(la._factor)(band)
     assert not bool(core.ok()) and not bool(core.finite) and not float(core.pivot_ratio) > 0.0  # 0 or nan
-    # ... which band_factor avoids: its pivot blocks group 4 blocks of 3 (PIVOT_ORDER = 12), and
-    # partial pivoting inside [multiplier, nodes 0-2] finds the pivots
+    # ... which band_factor avoids: its pivot blocks group w = 2 blocks, and partial pivoting
+    # inside [multiplier, node 0] finds the pivots
     ok, ratio, finite = _status(band)
-    assert la._group_size(2, 3) == 4 and bool(ok) and bool(finite)
+    assert la._group_size(2, 3) == 2 and bool(ok) and bool(finite)
     out = _everything(band, np.ones(36))
     np.testing.assert_allclose(out["x"], out["x_dense"], rtol=1e-10, atol=1e-12)
     # free-free chain clamped only after its last node: the leading block (all nodes) is singular

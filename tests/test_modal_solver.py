@@ -379,9 +379,7 @@ def test_cost_per_iteration_is_linear_no_dense_matrix():
         Mb = jnp.asarray(rng.normal(size=(n_blocks, 1, 6, 6)))
         jaxpr = jax.make_jaxpr(lambda a, m: band_eigenpairs(a, m, 6))(Kb, Mb)
         sizes[n] = _max_intermediate_size(jaxpr.jaxpr)
-        # the factored band in pivot blocks of 12 (36 n; linalg.PIVOT_ORDER), p x n iterates (14 n):
-        # never n x n
-        assert sizes[n] <= 40 * n < n * n
+        assert sizes[n] <= 20 * n < n * n  # band (18 n), p x n iterates (14 n): never n x n
     assert 1.9 < sizes[600] / sizes[300] <= 2.0  # memory linear in n (band padding adds a constant)
 
 
