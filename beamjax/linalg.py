@@ -416,9 +416,13 @@ class BandFactors(eqx.Module):
     min_pivot: jax.Array
     max_pivot: jax.Array
     finite: jax.Array
-    n_blocks: int = eqx.field(static=True, default=0)  # of the matrix that was factored
-    block: int = eqx.field(static=True, default=0)  # its block size b
-    group: int = eqx.field(static=True, default=1)  # blocks per pivot block (see band_factor)
+    n_blocks: int = eqx.field(static=True)  # of the matrix that was factored
+    group: int = eqx.field(static=True)  # its blocks per pivot block (see band_factor)
+
+    @property
+    def block(self) -> int:
+        """Block size b of the matrix that was factored."""
+        return self.lu.shape[-1] // self.group
 
     @property
     def pivot_ratio(self) -> jax.Array:
@@ -463,8 +467,7 @@ def band_factor(band) -> BandFactors:
     if not jnp.issubdtype(band.dtype, jnp.inexact):
         band = band.astype(float)
     g = _group_size(w, b)
-    factors = _factor(_group_band(band, g))
-    return dataclasses.replace(factors, n_blocks=n_blocks, block=b, group=g)
+    return dataclasses.replace(_factor(_group_band(band, g)), n_blocks=n_blocks, group=g)
 
 
 def _group_size(w: int, b: int) -> int:
@@ -494,11 +497,15 @@ def _group_band(band, g: int):
     return blocks.transpose(0, 1, 2, 4, 3, 5).reshape(n_g, 2 * W + 1, g * b, g * b)
 
 
-def _group_vector(rb, g: int):
-    """(n_blocks, b) -> (ceil(n_blocks/g), g b), zero padded."""
-    n_blocks, b = rb.shape
+def _grouped_solve(core, factors: BandFactors, rhs):
+    """``core(factors, y)`` (a solve on the grouped blocks, y (n_pivot_blocks, g b)) applied to
+    ``rhs`` in the caller's shape: blocks grouped (zero padded) in, ungrouped out."""
+    n_blocks, b, g = factors.n_blocks, factors.block, factors.group
+    rb, restore = _blocked(rhs, n_blocks, b)
+    rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
     n_g = -(-n_blocks // g)
-    return jnp.pad(rb, ((0, n_g * g - n_blocks), (0, 0))).reshape(n_g, g * b)
+    x = core(factors, jnp.pad(rb, ((0, n_g * g - n_blocks), (0, 0))).reshape(n_g, g * b))
+    return restore(x.reshape(-1, b)[:n_blocks])
 
 
 def _factor(band) -> BandFactors:
@@ -538,7 +545,7 @@ def _factor(band) -> BandFactors:
 
     _, (lu, perm, lower, upper, dmin, dmax) = lax.scan(step, S0, (new_col, new_row))
     finite = jnp.all(jnp.isfinite(lu)) & jnp.all(jnp.isfinite(lower)) & jnp.all(jnp.isfinite(upper))
-    return BandFactors(lu, perm, lower, upper, jnp.min(dmin), jnp.max(dmax), finite)
+    return BandFactors(lu, perm, lower, upper, jnp.min(dmin), jnp.max(dmax), finite, n_blocks=n_blocks, group=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -570,10 +577,7 @@ def band_solve(factors: BandFactors, rhs) -> jax.Array:
     Returns:
         x in the shape of ``rhs``. Cost O(n_blocks w b^2).
     """
-    rb, restore = _blocked(rhs, factors.n_blocks, factors.block)
-    rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
-    x = _solve(factors, _group_vector(rb, factors.group))
-    return restore(x.reshape(-1, factors.block)[: factors.n_blocks])
+    return _grouped_solve(_solve, factors, rhs)
 
 
 def _solve(factors: BandFactors, rb):
@@ -612,10 +616,7 @@ def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
     Returns:
         x in the shape of ``rhs``. Cost O(n_blocks w b^2).
     """
-    rb, restore = _blocked(rhs, factors.n_blocks, factors.block)
-    rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
-    x = _solve_transpose(factors, _group_vector(rb, factors.group))
-    return restore(x.reshape(-1, factors.block)[: factors.n_blocks])
+    return _grouped_solve(_solve_transpose, factors, rhs)
 
 
 def _solve_transpose(factors: BandFactors, rb):

@@ -511,9 +511,11 @@ class Model(eqx.Module):
         return jnp.linalg.norm(self.X[c[:, 1]] - self.X[c[:, 0]], axis=-1)
 
     def _scatter_elements(self, r_e):
+        """Per-element node values (n_el, 2 k) or (n_el, 2, k), summed at the nodes: (n, k)."""
         c = self.connectivity.array
-        r_e = r_e.reshape(-1, 2, 6)
-        return jnp.zeros((self.n_nodes, 6), r_e.dtype).at[c[:, 0]].add(r_e[:, 0]).at[c[:, 1]].add(r_e[:, 1])
+        r_e = r_e.reshape(r_e.shape[0], 2, -1)
+        out = jnp.zeros((self.n_nodes, r_e.shape[-1]), r_e.dtype)
+        return out.at[c[:, 0]].add(r_e[:, 0]).at[c[:, 1]].add(r_e[:, 1])
 
     def _element_block_ids(self):
         return self.node_block.array[self.connectivity.array]
@@ -545,9 +547,8 @@ class Model(eqx.Module):
 
     def _nodal_masses(self):
         """(n,) translational mass lumped at the nodes (beams + point masses)."""
-        c = self.connectivity.array
         me = 0.5 * self.m * self.element_lengths()
-        mass = jnp.zeros(self.n_nodes, self.m.dtype).at[c[:, 0]].add(me).at[c[:, 1]].add(me)
+        mass = self._scatter_elements(jnp.stack([me, me], axis=1))[:, 0]
         for pm, node in zip(self.point_masses, self.point_mass_nodes):
             mass = mass.at[node].add(pm.mass)
         return mass
@@ -558,7 +559,6 @@ class Model(eqx.Module):
         ``ramp``: statics (t is the load factor; loads without history scale with it) or dynamics
         (t is time; loads without history and gravity are constant)."""
         f = jnp.zeros((self.n_nodes, 3), self.X.dtype)
-        c = self.connectivity.array
         ell = self.element_lengths()
         if self.gravity is not None:
             g = (t if ramp else 1.0) * self.gravity
@@ -568,7 +568,7 @@ class Model(eqx.Module):
             val = load_factor_of(load.history, t, ramp) * load.value
             if load.kind == "distributed_force":
                 fe = 0.5 * (jnp.asarray(eb == where, float) * ell)[:, None] * val[None, :]
-                f = f.at[c[:, 0]].add(fe).at[c[:, 1]].add(fe)
+                f = f + self._scatter_elements(jnp.stack([fe, fe], axis=1))
             elif load.kind == "force" and not load.follower:
                 f = f.at[where].add(val)
         return f
@@ -788,8 +788,7 @@ class Model(eqx.Module):
         c = self.connectivity.array
         diag = jax.vmap(lambda x, e, d: _element.reference_translational_stiffness(x, e, d, self.quadrature))(
             self.X[c], self.triads[c], self.D)  # (n_el, 2, 3)
-        nodal = jnp.zeros((self.n_nodes, 3), diag.dtype).at[c[:, 0]].add(diag[:, 0]).at[c[:, 1]].add(diag[:, 1])
-        return jnp.mean(jnp.abs(nodal))
+        return jnp.mean(jnp.abs(self._scatter_elements(diag)))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -12,9 +12,9 @@ Y; gravity −Z; N elements per link; dt = 1e-3 s, ρ∞ = 0.9, default toleranc
 For each N and iteration matrix ("full", "paper") the same solve runs twice: the first call
 compiles (the initial state and the time-step chunk), the second reuses the compiled programs, so
 compile = first − second and the step cost is second / steps (the fastest of three compiled runs,
-with their median recorded too: on a shared host other load only adds time). Targets of the issue: compile of the
-bi-pendulum <= 15 s; one time step of the 2 x 16-element pendulum <= 300 µs; cost per step linear
-in N. Prints a table and writes ``benchmarks/results/dynamics.json``.
+with their median recorded too: on a shared host other load only adds time). Targets of the
+issue: compile of the bi-pendulum <= 15 s; one time step of the 2 x 16-element pendulum <= 300 µs;
+cost per step linear in N. Prints a table and writes ``benchmarks/results/dynamics.json``.
 
 Run: ``python benchmarks/dynamics.py [--max-n 512] [--steps 200]``.
 """

@@ -438,7 +438,6 @@ def test_vmap_equals_loop_and_no_retrace():
     np.testing.assert_allclose(xs2, 0.5 * xs, rtol=1e-12)
 
 
-
 def test_batched_factorization_is_lapack_free_and_equals_the_single_one():
     """Under vmap the pivot blocks are factored by the jax.numpy LU (no LAPACK custom call, whose
     batched kernels deadlock sweeps over several CPU devices); it makes the same pivot choices

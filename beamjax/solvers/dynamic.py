@@ -221,7 +221,10 @@ def _step(model, st, h, coefs, k, settings):
 def _advance(model, st, h_nominal, coefs, k, settings, active=True):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
-    ``active`` False: nothing is computed (the state comes back unchanged, ok False).
+    ``active`` (bool, may be traced) False: nothing is computed (the state comes back unchanged,
+    ok False); the cut loop then runs no pass, so no ``lax.cond`` wraps the step (a step inside a
+    conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum); the differentiable single step
+    has no loop and is skipped by a cond.
     Returns (state, iterations, residual, ok). With ``settings.differentiable`` (traced solves,
     `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut sub-steps
     (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path that a
@@ -245,9 +248,14 @@ def _advance(model, st, h_nominal, coefs, k, settings, active=True):
         return s, jnp.where(good, h_try, 0.5 * h_try), cuts, its + r.iterations, jnp.where(good, r.residual, res), ok
 
     if settings.differentiable:  # one step, no cuts: a failure ends the run (see docstring)
-        new, r = _step(model, st, jnp.asarray(h_nominal, st.t.dtype), coefs, k, settings)
-        good = r.status <= ROUNDOFF
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations, r.residual, good
+        def one_step():
+            new, r = _step(model, st, jnp.asarray(h_nominal, st.t.dtype), coefs, k, settings)
+            good = r.status <= ROUNDOFF
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations, r.residual, good
+
+        if active is True:
+            return one_step()
+        return jax.lax.cond(active, one_step, lambda: (st, jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False)))
     init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype),
             jnp.asarray(active))
     out = jax.lax.while_loop(cond, body, init)
@@ -255,9 +263,10 @@ def _advance(model, st, h_nominal, coefs, k, settings, active=True):
     return s, its, res, ok
 
 
-def _energies(model, st):
-    q, _ = model.split(st.z)
-    return model.kinetic_energy(q, st.v), model.strain_energy(q), model.load_potential(q, st.t, ramp=False)
+def _energies(model, t, z, v):
+    """(kinetic, strain, potential) energies of the state (t, z, v)."""
+    q, _ = model.split(z)
+    return model.kinetic_energy(q, v), model.strain_energy(q), model.load_potential(q, t, ramp=False)
 
 
 def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
@@ -276,15 +285,8 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
 
         def inner(_, c):
             s, ok, its, res = c
-            if settings.differentiable:
-                s2, it2, res2, ok2 = jax.lax.cond(
-                    ok, lambda: _advance(model, s, h, coefs, k, settings),
-                    lambda: (s, jnp.int32(0), res, jnp.asarray(False)))
-            else:  # the cut loop runs no pass when not ok: no lax.cond around the step (a step
-                # inside a conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum)
-                s2, it2, res2, ok2 = _advance(model, s, h, coefs, k, settings, ok)
-                res2 = jnp.where(ok, res2, res)
-            return s2, ok & ok2, its + it2, res2
+            s2, it2, res2, ok2 = _advance(model, s, h, coefs, k, settings, ok)
+            return s2, ok & ok2, its + it2, jnp.where(ok, res2, res)
 
         c0 = (st, active, jnp.int32(0), jnp.asarray(0.0, st.t.dtype))
         st2, ok2, its, res = inner(0, c0) if settings.every == 1 else jax.lax.fori_loop(0, settings.every, inner, c0)
@@ -295,8 +297,7 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
     (st, ok), outs = jax.lax.scan(one_output, (st, ok), jnp.arange(settings.chunk))
     # energies of the stored states after the time loop, vectorized over the chunk (inside the
     # loop, the strain energy made each step ≈ 0.5 ms slower on XLA:CPU, 2 x 16 bi-pendulum)
-    kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, DynamicState(t=t, z=z, v=v, acc=v, a=v)))(
-        outs["t"], outs["z"], outs["v"])
+    kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, t, z, v))(outs["t"], outs["z"], outs["v"])
     return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
 
@@ -333,7 +334,7 @@ def _start(model, settings: DynamicSettings):
     """``(state, k, (kinetic, strain, potential))`` at t = 0: one compiled program for the
     initial state and its energies (a separate program for the energies cost ≈ 1 s to compile)."""
     st, k = _initial_state(model, settings)
-    return st, k, _energies(model, st)
+    return st, k, _energies(model, st.t, st.z, st.v)
 
 
 def initial_state(model, settings: DynamicSettings):
@@ -497,7 +498,7 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
 
     _, outs = jax.lax.scan(segment, (st0, jnp.asarray(True)), jnp.arange(n_seg))
     outs = jax.tree_util.tree_map(lambda a: a.reshape((n_seg * seg,) + a.shape[2:])[:n_out], outs)
-    kin0, strain0, pot0 = _energies(model, st0)
+    kin0, strain0, pot0 = _energies(model, st0.t, st0.z, st0.v)
     first = {"t": st0.t, "z": st0.z, "v": st0.v, "iterations": jnp.int32(0),
              "residual": jnp.zeros((), st0.t.dtype), "kinetic": kin0, "strain": strain0,
              "potential": pot0, "valid": jnp.asarray(True)}
