@@ -66,6 +66,7 @@ __all__ = [
     "BandFactors",
     "assemble_band",
     "band_factor",
+    "empty_factors",
     "band_from_dense",
     "band_matvec",
     "band_solve",
@@ -468,6 +469,14 @@ def band_factor(band) -> BandFactors:
         band = band.astype(float)
     g = _group_size(w, b)
     return dataclasses.replace(_factor(_group_band(band, g)), n_blocks=n_blocks, group=g)
+
+
+def empty_factors(n_blocks: int, w: int, b: int, dtype=float) -> BandFactors:
+    """Zero :class:`BandFactors` with the shapes that :func:`band_factor` gives for an
+    ``(n_blocks, 2w+1, b, b)`` band: a placeholder for a loop that carries factors (e.g. a
+    modified Newton iteration) before any matrix was factored. Nothing is traced but shapes."""
+    shape = jax.ShapeDtypeStruct((_static_int(n_blocks, "n_blocks"), 2 * _static_int(w, "w") + 1, b, b), dtype)
+    return jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(band_factor, shape))
 
 
 def _group_size(w: int, b: int) -> int:

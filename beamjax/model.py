@@ -614,7 +614,7 @@ class Model(eqx.Module):
 
     # -- the assembled system ---------------------------------------------------------------------
 
-    def system(self, z, t, k=1.0, p=1.0, *, ramp=True, inertia=None, stiffness=True, full=True):
+    def system(self, z, t, k=1.0, p=1.0, *, ramp=True, inertia=None, stiffness=True, full=True, matrix=True):
         """Residual and block-banded iteration matrix of the whole model (F26–F29, F30, F35).
 
         Args:
@@ -626,17 +626,19 @@ class Model(eqx.Module):
             stiffness: include K_t (False: the mass matrix alone, for initial accelerations).
             full: full inertia tangents (jacfwd of F30) and K_λ of the joints, or the paper's
                 iteration matrix (iteration mass only, K_λ = 0).
+            matrix: False: the residual alone (no tangent is computed; band is None), for the
+                iterations of a modified Newton solve and its convergence checks.
 
         Returns:
             r (n_blocks, 6): node rows f_ine + f_int − f_ext + Bᵀ(kλ + pΦ), joint rows kΦ (padded
             rows: λ itself); band (n_blocks, 2w+1, 6, 6) its iteration matrix (supports not yet
-            applied, see `apply_supports`).
+            applied, see `apply_supports`), or None.
         """
         q, lam = self.split(z)
         X_e, E_e, q_e = self._element_data(q)
         ids = self._element_block_ids()
-        band = jnp.zeros((self.n_blocks, 2 * self.w + 1, 6, 6), q.dtype)
-        if stiffness:
+        band = jnp.zeros((self.n_blocks, 2 * self.w + 1, 6, 6), q.dtype) if matrix else None
+        if stiffness and matrix:
             r_e, k_e = jax.vmap(
                 lambda x, e, qq, d: _element.element_residual_and_tangent(x, e, qq, d, self.quadrature, self.tangent)
             )(X_e, E_e, q_e, self.D)
@@ -644,7 +646,7 @@ class Model(eqx.Module):
         else:
             r_e = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(X_e, E_e, q_e, self.D)
         r = self._scatter_elements(r_e) - self.external_forces(q, t, ramp)
-        if stiffness:
+        if stiffness and matrix:
             for load, node in self._configuration_loads():
                 K = -jax.jacfwd(lambda qn: self._configuration_load(load, qn, t, ramp))(q[node])
                 band = band.at[self.node_block.array[node], self.w].add(K)
@@ -655,18 +657,21 @@ class Model(eqx.Module):
             lm = self.lumped_mass
             f_e = jax.vmap(lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_force(x, e, qq, vv, aa, m, J, lm))(
                 X_e, E_e, q_e, v_e, a_e, self.m, self.J)
-            if full:
-                Kq, Cv, Ma = jax.vmap(
-                    lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_tangents(x, e, qq, vv, aa, m, J, lm)
-                )(X_e, E_e, q_e, v_e, a_e, self.m, self.J)
-                S = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
-            else:
-                S = bp * jax.vmap(lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm))(
-                    X_e, E_e, q_e, self.m, self.J)
-            band = _add_blocks(band, S.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
+            if matrix:
+                if full:
+                    Kq, Cv, Ma = jax.vmap(
+                        lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_tangents(x, e, qq, vv, aa, m, J, lm)
+                    )(X_e, E_e, q_e, v_e, a_e, self.m, self.J)
+                    S = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
+                else:
+                    S = bp * jax.vmap(lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm))(
+                        X_e, E_e, q_e, self.m, self.J)
+                band = _add_blocks(band, S.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
             r = r + self._scatter_elements(f_e)
             for pm, node in zip(self.point_masses, self.point_mass_nodes):
                 r = r.at[node].add(pm.inertia_force(q[node], v[node], a[node]))
+                if not matrix:
+                    continue
                 if full:
                     Kq, Cv, Ma = pm.inertia_tangents(q[node], v[node], a[node])
                     Sp = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
@@ -674,7 +679,7 @@ class Model(eqx.Module):
                     Sp = bp * pm.iteration_mass(q[node])
                 band = band.at[self.node_block.array[node], self.w].add(Sp)
         r_lam = jnp.zeros((self.n_joints, 6), q.dtype)
-        terms = self._joint_terms(q, lam, t, k, p, full)
+        terms = self._joint_terms(q, lam, t, k, p, full and matrix)
         for j, (joint, (na, nb)) in enumerate(zip(self.joints, self.joint_nodes)):
             nc = joint.n_constraints
             force, Kj, eq, B = terms[j]
@@ -684,6 +689,8 @@ class Model(eqx.Module):
                 r = r.at[na].add(force[:6])
             r = r.at[nb].add(force[6:])
             r_lam = r_lam.at[j].set(jnp.concatenate([eq, lam[j, nc:]]))
+            if not matrix:
+                continue
             kB = jnp.zeros((6, 12), q.dtype).at[:nc].set(k * B)
             pad = jnp.diag(jnp.concatenate([jnp.zeros(nc, q.dtype), jnp.ones(6 - nc, q.dtype)]))
             big = jnp.block([[Kj, kB.T], [kB, pad]])  # (18, 18): [A, B, λ]
@@ -753,9 +760,11 @@ class Model(eqx.Module):
 
     def apply_supports(self, r, band, z, target):
         """Eliminate supported DOFs: residual rows → z − target (so Newton sets them), tangent rows
-        and columns → identity. r, z, target (n_blocks, 6); returns (r, band)."""
+        and columns → identity. r, z, target (n_blocks, 6); returns (r, band) (band None: None)."""
         fixed = self.block_fixed
         r = jnp.where(fixed, z - target, r)
+        if band is None:
+            return r, None
         n, w = self.n_blocks, self.w
         free = (~fixed).astype(band.dtype)
         j_of = np.clip(np.arange(n)[:, None] + np.arange(-w, w + 1)[None, :], 0, n - 1)

@@ -75,10 +75,11 @@ QUADRATURES = ("reduced", "full")
 TANGENTS = ("analytic", "jacfwd")
 MODAL_ABOUT = ("undeformed", "static")
 ITERATION_MATRICES = _dynamic.ITERATION_MATRICES
+NEWTON_METHODS = _dynamic.NEWTON_METHODS
 ANALYSIS_COMMON = ("kind", "tolerance", "max_iterations", "precision", "quadrature", "tangent")
 ANALYSIS_KEYS = {
     "static": ANALYSIS_COMMON + ("steps", "max_cuts"),
-    "dynamic": ANALYSIS_COMMON + ("t_end", "dt", "rho_inf", "iteration_matrix", "lumped_mass",
+    "dynamic": ANALYSIS_COMMON + ("t_end", "dt", "rho_inf", "iteration_matrix", "newton", "lumped_mass",
                                   "max_cuts"),
     "modal": ANALYSIS_COMMON + ("modes", "about", "steps", "max_cuts", "lumped_mass"),
 }
@@ -633,7 +634,7 @@ def _parse(data: Mapping) -> tuple[dict, dict]:
         else:
             s[key] = _choice(path, v, {"precision": PRECISIONS, "quadrature": QUADRATURES,
                                        "tangent": TANGENTS, "about": MODAL_ABOUT,
-                                       "iteration_matrix": ITERATION_MATRICES}[key])
+                                       "iteration_matrix": ITERATION_MATRICES, "newton": NEWTON_METHODS}[key])
     if kind == "dynamic" and float(p["dt"]) > s["t_end"]:
         raise SceneError(f"analysis.dt: {float(p['dt'])!r} is not valid; need dt <= t_end = "
                          f"{s['t_end']!r}")
@@ -1096,7 +1097,7 @@ class Scene(eqx.Module):
     def dynamic_settings(self, chunk: int | None = None):
         """:class:`~beamjax.solvers.dynamic.DynamicSettings` of a dynamic scene.
 
-        ``t_end``, ``max_iterations``, ``max_cuts``, ``iteration_matrix``, ``tolerance`` and
+        ``t_end``, ``max_iterations``, ``max_cuts``, ``iteration_matrix``, ``newton``, ``tolerance`` and
         ``[output] every`` are static; ``dt`` and ``rho_inf`` are JAX arrays (``Scene.set`` may
         change them without recompiling). Unset keys keep the solver's defaults (ρ∞ = 0.9).
         ``chunk``: stored steps per compiled chunk (default: the solver's).
@@ -1108,7 +1109,7 @@ class Scene(eqx.Module):
         dt = p["dt"]
         if not isinstance(dt, jax.core.Tracer):
             _check_every(a["t_end"], float(dt), self.output_every)
-        kw = {k: a[k] for k in ("max_iterations", "max_cuts", "iteration_matrix") if k in a}
+        kw = {k: a[k] for k in ("max_iterations", "max_cuts", "iteration_matrix", "newton") if k in a}
         if "tolerance" in p:
             kw["tolerance"] = float(p["tolerance"])
         if chunk is not None:

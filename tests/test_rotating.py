@@ -72,9 +72,9 @@ def spin_model(omega, t_spin, flap_force=0.0, pulse=(0.0, 1.0), tip_inertia=None
     )
 
 
-def run(model, dt, rho_inf=0.9, iteration_matrix="full"):
+def run(model, dt, rho_inf=0.9, iteration_matrix="full", newton="modified"):
     settings = DynamicSettings(t_end=T_END, dt=jnp.asarray(dt), rho_inf=jnp.asarray(rho_inf), chunk=250,
-                               iteration_matrix=iteration_matrix)
+                               iteration_matrix=iteration_matrix, newton=newton)
     return solve_dynamic(model, settings)
 
 
@@ -283,17 +283,25 @@ def test_paper_iteration_matrix_costs():
       converges in a few iterations up to a growing two-step oscillation, i.e. the
       generalized-α scheme itself goes unstable; with ρ∞ = 0.6, as in the first case, this dt runs
       to the end.
+
+    Iteration counts are those of full Newton (a factorization per iteration), so that they
+    measure the iteration matrix alone. The default modified Newton, on the unbalanced case at
+    these large rotations per step, falls back to refactoring (and must still find the same
+    answer without a step cut).
     """
     omega, t_spin, dt = 8.0, 15.0, 0.04
     rows = {}
     for name, tip, rho in (("unbalanced tip", UNBALANCED_TIP, 0.6), ("planar", None, 0.9)):
         model = spin_model(omega, t_spin, tip_inertia=tip)
         for kind in ("full", "paper"):
-            rows[name, kind] = run(model, dt, rho, kind)
+            rows[name, kind] = run(model, dt, rho, kind, newton="full")
+        if tip is not None:
+            rows[name, "modified"] = run(model, dt, rho)
     print(f"\nspin-up to {omega} rad/s, dt = {dt}:")
     for (name, kind), sol in rows.items():
         print(f"  {name:15s} {kind:5s}: {sol.status:7s} to t = {sol.time[-1]:5.2f} s, "
               f"{np.mean(sol.iterations[1:]):.2f} iterations per step (max {sol.iterations.max()}), "
+              f"{np.mean(sol.factorizations[1:]):.2f} factorizations, "
               f"tip z max {np.max(np.abs(sol.q[:, -1, 2])):.4f} m, run {sol.run_seconds:.1f} s")
     it = {key: np.mean(sol.iterations[1:]) for key, sol in rows.items()}
 
@@ -303,6 +311,11 @@ def test_paper_iteration_matrix_costs():
     assert np.max(np.abs(full.q[:, -1, 2])) > 0.1  # really 3-D
     np.testing.assert_allclose(paper.q[:, :, :3], full.q[:, :, :3], atol=1e-6 * L)
     assert it["unbalanced tip", "paper"] > 1.5 * it["unbalanced tip", "full"]
+    modified = rows["unbalanced tip", "modified"]
+    assert modified.status == "success" and np.max(modified.iterations) <= 20, modified.message  # no step cut
+    np.testing.assert_allclose(modified.q[:, :, :3], full.q[:, :, :3], atol=1e-6 * L)
+    np.testing.assert_array_equal(full.factorizations, full.iterations)  # full Newton
+    assert np.sum(modified.factorizations) < np.sum(full.factorizations)
 
     full, paper = rows["planar", "full"], rows["planar", "paper"]
     t_fail = min(full.time[-1], paper.time[-1])

@@ -527,7 +527,9 @@ def test_invalid_dynamic_and_modal_keys():
         ({"kind": "dynamic", "t_end": 1.0, "dt": 1e-3, "steps": 3},
          r'^analysis.steps: unknown key "steps" in \[analysis\]; valid keys are: kind, tolerance, '
          r"max_iterations, precision, quadrature, tangent, t_end, dt, rho_inf, iteration_matrix, "
-         r"lumped_mass, max_cuts"),
+         r"newton, lumped_mass, max_cuts"),
+        ({"kind": "dynamic", "t_end": 1.0, "dt": 1e-3, "newton": "quasi"},
+         r'^analysis.newton: "quasi" is not valid; choose one of "full", "modified"'),
         ({"kind": "modal", "modes": 6, "about": "deformed"},
          r'^analysis.about: "deformed" is not valid; choose one of "undeformed", "static"'),
         ({"kind": "modal", "modes": 0}, r"^analysis.modes: 0 is not valid; need an integer >= 1"),
@@ -546,19 +548,19 @@ def test_invalid_dynamic_and_modal_keys():
         load_scene(d)
     d["output"] = {"every": 4}
     d["analysis"] = {"kind": "dynamic", "t_end": 2.0, "dt": 1e-3, "rho_inf": 0.8,
-                     "iteration_matrix": "paper", "lumped_mass": True, "max_cuts": 2,
+                     "iteration_matrix": "paper", "newton": "full", "lumped_mass": True, "max_cuts": 2,
                      "tolerance": 1e-8, "max_iterations": 12}
     scene = load_scene(d)
     assert float(scene.get("analysis.rho_inf")) == 0.8 and "analysis.t_end" not in scene.numeric_paths()
     s = scene.dynamic_settings(chunk=50)
-    assert (s.t_end, float(s.dt), float(s.rho_inf), s.iteration_matrix, s.max_cuts, s.every,
-            s.chunk, s.tolerance, s.max_iterations) == (2.0, 1e-3, 0.8, "paper", 2, 4, 50, 1e-8, 12)
+    assert (s.t_end, float(s.dt), float(s.rho_inf), s.iteration_matrix, s.newton, s.max_cuts, s.every,
+            s.chunk, s.tolerance, s.max_iterations) == (2.0, 1e-3, 0.8, "paper", "full", 2, 4, 50, 1e-8, 12)
     assert "analysis: dynamic (tolerance = 1e-08, max_iterations = 12, t_end = 2.0, dt = 0.001, " \
-           "rho_inf = 0.8, iteration_matrix = 'paper', lumped_mass = True, max_cuts = 2)" in \
+           "rho_inf = 0.8, iteration_matrix = 'paper', newton = 'full', lumped_mass = True, max_cuts = 2)" in \
            scene.describe()
     d["analysis"] = {"kind": "dynamic", "t_end": 1.0, "dt": 1e-3}
     s = load_scene(d).dynamic_settings()  # solver defaults; rho_inf an array (no recompiles)
-    assert (float(s.rho_inf), s.iteration_matrix, s.every) == (0.9, "full", 4)
+    assert (float(s.rho_inf), s.iteration_matrix, s.newton, s.every) == (0.9, "full", "modified", 4)
     assert isinstance(s.rho_inf, jax.Array) and isinstance(s.dt, jax.Array)
     with pytest.raises(SceneError, match=r'^analysis.kind: dynamic_settings\(\) needs kind = '
                                          r'"dynamic", this scene is "static"'):

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..rotation import rescale_rates
-from .newton import ROUNDOFF, implicit_root, newton_solve, stop_gradient
+from .newton import NEWTON_METHODS, ROUNDOFF, implicit_root, newton_solve, stop_gradient
 from .static import constrained_system, model_length
 
 __all__ = ["DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory", "alpha_coefficients",
@@ -70,6 +70,12 @@ class DynamicSettings(eqx.Module):
         chunk: stored steps per compiled chunk (progress and streaming between chunks).
         iteration_matrix: "full" (default) or "paper" (FORMULATION §5, §7).
         line_search: step halvings of a Newton iteration whose residual grew.
+        newton: "modified" (default) or "full" (`newton_solve`): "modified" keeps the factored
+            iteration matrix across iterations and time steps and factors it anew only when
+            an iteration with it fails to lower the residual or ``refactor_after`` iterations of
+            one step have not converged; "full" evaluates and factors it at every iteration.
+            Both converge to the same tolerance.
+        refactor_after: see ``newton``.
         differentiable: no step cuts (a failed step ends the run), so that the time loop is
             reverse-differentiable without a differentiable cut loop (`dynamic_trajectory` sets it).
     """
@@ -85,6 +91,8 @@ class DynamicSettings(eqx.Module):
     chunk: int = eqx.field(static=True, default=200)
     iteration_matrix: str = eqx.field(static=True, default="full")
     line_search: int = eqx.field(static=True, default=0)
+    newton: str = eqx.field(static=True, default="modified")
+    refactor_after: int = eqx.field(static=True, default=3)
     differentiable: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
@@ -98,13 +106,16 @@ class DynamicSettings(eqx.Module):
             r = float(np.asarray(self.rho_inf))
             if not 0.0 <= r <= 1.0:
                 raise ValueError(f"analysis.rho_inf = {r} is invalid: need 0 <= rho_inf <= 1")
-        for name, lo in (("max_iterations", 1), ("max_cuts", 0), ("every", 1), ("chunk", 1), ("line_search", 0)):
+        for name, lo in (("max_iterations", 1), ("max_cuts", 0), ("every", 1), ("chunk", 1), ("line_search", 0),
+                         ("refactor_after", 1)):
             v = getattr(self, name)
             if int(v) != v or v < lo:
                 raise ValueError(f"analysis.{name} = {v!r} is invalid: need an integer >= {lo}")
         if self.iteration_matrix not in ITERATION_MATRICES:
             raise ValueError(f"analysis.iteration_matrix = {self.iteration_matrix!r} is invalid; "
                              f"choose one of {', '.join(ITERATION_MATRICES)}")
+        if self.newton not in NEWTON_METHODS:
+            raise ValueError(f"analysis.newton = {self.newton!r} is invalid; choose one of {', '.join(NEWTON_METHODS)}")
         if not (0 < self.tolerance < 1):
             raise ValueError(f"analysis.tolerance = {self.tolerance!r} is invalid: need 0 < tolerance < 1")
 
@@ -141,7 +152,8 @@ class DynamicSolution(eqx.Module):
     """The stored steps of a transient solve (first entry: t = 0).
 
     Attributes:
-        time (T,), q (T, n, 6), v (T, n, 6), iterations (T,), residual (T,), kinetic, strain,
+        time (T,), q (T, n, 6), v (T, n, 6), iterations (T,), factorizations (T,) (iteration
+        matrices evaluated and factored in each stored step), residual (T,), kinetic, strain,
         potential (T,) energies, joint_forces (per joint, (T, n_c) = kλ), status ("success" |
         "failed"), message, compile_seconds, run_seconds.
     """
@@ -150,6 +162,7 @@ class DynamicSolution(eqx.Module):
     q: np.ndarray
     v: np.ndarray
     iterations: np.ndarray
+    factorizations: np.ndarray
     residual: np.ndarray
     kinetic: np.ndarray
     strain: np.ndarray
@@ -161,7 +174,7 @@ class DynamicSolution(eqx.Module):
     run_seconds: float = eqx.field(static=True, default=0.0)
 
 
-def _step_system(zz, args, full=True, target=None, length=None):
+def _step_system(zz, args, full=True, target=None, length=None, matrix=True):
     """The Newton function of one step from ``st`` of size h: ``args = (model, st, h, coefs, k)``.
     ``target`` and ``length`` (functions of the model) may be passed precomputed, so that the
     Newton loop does not recompute them every iteration."""
@@ -174,7 +187,7 @@ def _step_system(zz, args, full=True, target=None, length=None):
     q, _ = model.split(zz)
     v, acc, _ = _rates_of(model, st, h, coefs, q)
     return constrained_system(model, zz, st.t + h, k, k, target, length,
-                              ramp=False, inertia=(v, acc, bp, gp), full=full)
+                              ramp=False, inertia=(v, acc, bp, gp), full=full, matrix=matrix)
 
 
 def _rates_of(model, st, h, coefs, q):
@@ -188,12 +201,13 @@ def _rates_of(model, st, h, coefs, q):
     return v, acc, a_new
 
 
-def _step(model, st, h, coefs, k, settings):
+def _step(model, st, h, coefs, k, settings, reuse=None):
     """One generalized-α step of size h from ``st``. Returns (state, NewtonResult).
 
     Newton runs on stop-gradient inputs with the chosen iteration matrix; the converged state is
     then differentiated implicitly (`implicit_root`, with the full tangent) with respect to the
-    model, the previous state, h, ρ∞ and k."""
+    model, the previous state, h, ρ∞ and k. ``reuse``: ``(factors, factored)`` of an earlier
+    iteration matrix for ``newton = "modified"`` (None: none)."""
     args = (model, st, h, coefs, k)
     args_c = stop_gradient(args)
     model_c, st_c, h_c, coefs_c, _ = args_c
@@ -204,9 +218,12 @@ def _step(model, st, h, coefs, k, settings):
     z0 = jnp.where(model_c.block_fixed, target, model_c.merge(base + h_c**2 * coefs_c[3] * a_pred, lam_n))
     full = settings.iteration_matrix == "full"
     length = model_length(model_c)
-    res = newton_solve(lambda zz: _step_system(zz, args_c, full, target, length), z0,
-                       tolerance=settings.tolerance, max_iterations=settings.max_iterations,
-                       line_search=settings.line_search, state_scale=length)
+
+    factors, factored = (None, False) if reuse is None else reuse
+    res = newton_solve(lambda zz, matrix: _step_system(zz, args_c, full, target, length, matrix), z0,
+                       bandwidth=model_c.w, tolerance=settings.tolerance, max_iterations=settings.max_iterations,
+                       line_search=settings.line_search, state_scale=length, method=settings.newton,
+                       refactor_after=settings.refactor_after, factors=factors, factored=factored)
     z = implicit_root(_step_system, res.q, args)
     q, lam = model.split(z)
     v, acc, a_new = _rates_of(model, st, h, coefs, q)
@@ -218,49 +235,75 @@ def _step(model, st, h, coefs, k, settings):
     return DynamicState(t=st.t + h, z=model.merge(q, lam), v=v, acc=acc, a=a_new), res
 
 
-def _advance(model, st, h_nominal, coefs, k, settings, active=True):
+def _advance(model, st, h_nominal, coefs, k, settings, active=True, reuse=None):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
     ``active`` (bool, may be traced) False: nothing is computed (the state comes back unchanged,
     ok False); the cut loop then runs no pass, so no ``lax.cond`` wraps the step (a step inside a
     conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum); the differentiable single step
     has no loop and is skipped by a cond.
-    Returns (state, iterations, residual, ok). With ``settings.differentiable`` (traced solves,
-    `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut sub-steps
-    (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path that a
-    well-chosen dt never takes; a failed step ends the run, with ``valid`` False from there on.
-    Otherwise the cuts run in a ``lax.while_loop``."""
+    ``reuse``: ``(factors, factored, h)`` of the last factored iteration matrix and the step size
+    it was built for (``newton = "modified"``; None otherwise). Factors are reused only for a step
+    of the same size (β' ∝ 1/h² would make them wrong), and dropped after a failed solve.
+    Returns (state, iterations, factorizations, residual, ok, reuse). With ``settings.differentiable`` (traced
+    solves, `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut
+    sub-steps (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path
+    that a well-chosen dt never takes; a failed step ends the run, with ``valid`` False from there
+    on. Otherwise the cuts run in a ``lax.while_loop``."""
     t_goal = jax.lax.stop_gradient(st.t + h_nominal)
     tiny = 1e-9 * jax.lax.stop_gradient(h_nominal)
 
+    def attempt(s, h, reuse):
+        if reuse is None:
+            new, r = _step(model, s, h, coefs, k, settings)
+            return new, r, None
+        F, factored, h_f = reuse
+        same = jnp.abs(h - h_f) <= 1e-6 * h
+        new, r = _step(model, s, h, coefs, k, settings, (F, factored & same))
+        good = r.status <= ROUNDOFF
+        return new, r, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f))
+
     def cond(c):
-        s, h_try, cuts, its, res, ok = c
+        s, h_try, cuts, its, nf, res, ok, reuse = c
         return ok & (jax.lax.stop_gradient(s.t) < t_goal - tiny)
 
     def body(c):
-        s, h_try, cuts, its, res, ok = c
+        s, h_try, cuts, its, nf, res, ok, reuse = c
         h = jnp.minimum(h_try, t_goal - s.t)
-        new, r = _step(model, s, h, coefs, k, settings)
+        new, r, reuse = attempt(s, h, reuse)
         good = r.status <= ROUNDOFF
         s = jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, s)
         cuts = cuts + jnp.where(good, 0, 1)
         ok = cuts <= settings.max_cuts
-        return s, jnp.where(good, h_try, 0.5 * h_try), cuts, its + r.iterations, jnp.where(good, r.residual, res), ok
+        return (s, jnp.where(good, h_try, 0.5 * h_try), cuts, its + r.iterations, nf + r.factorizations,
+                jnp.where(good, r.residual, res), ok, reuse)
 
     if settings.differentiable:  # one step, no cuts: a failure ends the run (see docstring)
         def one_step():
-            new, r = _step(model, st, jnp.asarray(h_nominal, st.t.dtype), coefs, k, settings)
+            new, r, reuse_new = attempt(st, jnp.asarray(h_nominal, st.t.dtype), reuse)
             good = r.status <= ROUNDOFF
-            return jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations, r.residual, good
+            return (jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations,
+                    r.factorizations, r.residual, good, reuse_new)
 
         if active is True:
             return one_step()
-        return jax.lax.cond(active, one_step, lambda: (st, jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False)))
-    init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype),
-            jnp.asarray(active))
+        return jax.lax.cond(active, one_step,
+                            lambda: (st, jnp.int32(0), jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False),
+                                     reuse))
+    init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.int32(0),
+            jnp.asarray(0.0, st.t.dtype), jnp.asarray(active), reuse)
     out = jax.lax.while_loop(cond, body, init)
-    s, _, _, its, res, ok = out
-    return s, its, res, ok
+    s, _, _, its, nf, res, ok, reuse = out
+    return s, its, nf, res, ok, reuse
+
+
+def _no_factors(model, settings, dtype):
+    """The reuse carry of `_advance` before any factorization (None for ``newton = "full"``)."""
+    if settings.newton != "modified":
+        return None
+    from .. import linalg as _linalg
+
+    return (_linalg.empty_factors(model.n_blocks, model.w, 6, dtype), jnp.zeros((), bool), jnp.zeros((), dtype))
 
 
 def _energies(model, t, z, v):
@@ -274,34 +317,44 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
 
     Only the first ``n_remaining`` (a traced int) are computed, so the last, partial chunk of a run
     reuses the same compiled program. Returns (state, ok, outputs): outputs a dict of stacked
-    arrays (chunk, ...): t, z, v, iterations, residual, kinetic, strain, potential, valid. Steps
+    arrays (chunk, ...): t, z, v, iterations, factorizations, residual, kinetic, strain, potential, valid. Steps
     after a failure are skipped (valid = False)."""
     coefs = alpha_coefficients(jnp.asarray(settings.rho_inf, st.t.dtype))
     h = jnp.asarray(settings.dt, st.t.dtype)
 
     def one_output(carry, i):
-        st, ok = carry
+        st, ok, reuse = carry
         active = ok & (i < n_remaining)
 
         def inner(_, c):
-            s, ok, its, res = c
-            s2, it2, res2, ok2 = _advance(model, s, h, coefs, k, settings, ok)
-            return s2, ok & ok2, its + it2, jnp.where(ok, res2, res)
+            s, ok, its, nf, res, reuse = c
+            s2, it2, nf2, res2, ok2, reuse = _advance(model, s, h, coefs, k, settings, ok, reuse)
+            return s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res), reuse
 
-        c0 = (st, active, jnp.int32(0), jnp.asarray(0.0, st.t.dtype))
-        st2, ok2, its, res = inner(0, c0) if settings.every == 1 else jax.lax.fori_loop(0, settings.every, inner, c0)
-        out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "residual": res, "valid": ok2}
+        c0 = (st, active, jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype), reuse)
+        st2, ok2, its, nf, res, reuse = (inner(0, c0) if settings.every == 1
+                                         else jax.lax.fori_loop(0, settings.every, inner, c0))
+        out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "factorizations": nf, "residual": res,
+               "valid": ok2}
         failed = active & ~ok2
-        return (st2, ok & ~failed), out
+        return (st2, ok & ~failed, reuse), out
 
-    (st, ok), outs = jax.lax.scan(one_output, (st, ok), jnp.arange(settings.chunk))
+    # the factored iteration matrix of newton = "modified" lives within a chunk (one more
+    # factorization per chunk, not an input of the compiled program)
+    reuse = _no_factors(model, settings, st.t.dtype)
+    (st, ok, _), outs = jax.lax.scan(one_output, (st, ok, reuse), jnp.arange(settings.chunk))
     # energies of the stored states after the time loop, vectorized over the chunk (inside the
     # loop, the strain energy made each step ≈ 0.5 ms slower on XLA:CPU, 2 x 16 bi-pendulum)
     kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, t, z, v))(outs["t"], outs["z"], outs["v"])
     return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
 
-run_chunk = eqx.filter_jit(_run_chunk)
+# XLA:CPU option for the solver's programs: LLVM's expensive passes cost ≈ 20 % of the chunk's
+# compile time and nothing measurable at run time (2 x 16 bi-pendulum: compile 11.6 -> 9.3 s,
+# step 402 -> 402 µs); set per program, so a user's other JAX code is not affected.
+COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
+
+run_chunk = eqx.filter_jit(_run_chunk, compiler_options=COMPILER_OPTIONS)
 
 
 def _initial_state(model, settings: DynamicSettings):
@@ -329,7 +382,7 @@ def _initial_state(model, settings: DynamicSettings):
     return st, k
 
 
-@eqx.filter_jit
+@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
 def _start(model, settings: DynamicSettings):
     """``(state, k, (kinetic, strain, potential))`` at t = 0: one compiled program for the
     initial state and its energies (a separate program for the energies cost ≈ 1 s to compile)."""
@@ -371,16 +424,17 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     st, k, (kin, strain, pot) = start(model, settings)
     n_out_total = settings.n_steps // settings.every
     ok = jnp.asarray(True)
-    lists = {key: [] for key in ("t", "q", "v", "iterations", "residual", "kinetic", "strain", "potential", "lam")}
+    lists = {key: [] for key in ("t", "q", "v", "iterations", "factorizations", "residual", "kinetic", "strain",
+                                 "potential", "lam")}
 
-    def record(t, z, v, its, res, kin, strain, pot):
+    def record(t, z, v, its, nf, res, kin, strain, pot):
         q, lam = model.split(z)
         lists["t"].append(t), lists["q"].append(q), lists["v"].append(v), lists["lam"].append(lam)
-        lists["iterations"].append(its), lists["residual"].append(res)
+        lists["iterations"].append(its), lists["factorizations"].append(nf), lists["residual"].append(res)
         lists["kinetic"].append(kin), lists["strain"].append(strain), lists["potential"].append(pot)
 
     record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None], np.zeros(1, np.int32),
-           np.zeros(1), kin[None], strain[None], pot[None])
+           np.zeros(1, np.int32), np.zeros(1), kin[None], strain[None], pot[None])
     done, compile_s, status, message = 0, 0.0, "success", ""
     t_last = 0.0
     while done < n_out_total:
@@ -392,7 +446,8 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
             compile_s = _time.perf_counter() - tc
         n_good = int(np.sum(outs["valid"]))
         sl = slice(0, n_good)
-        record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl], outs["residual"][sl],
+        record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl], outs["factorizations"][sl],
+               outs["residual"][sl],
                outs["kinetic"][sl], outs["strain"][sl], outs["potential"][sl])
         if on_chunk is not None and n_good:
             q, lam = model.split(outs["z"][sl])
@@ -414,13 +469,17 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
                        f"smaller rho_inf; the {done} stored steps before it are kept.")
             break
     its = np.concatenate(lists["iterations"])
+    n_fact = np.concatenate(lists["factorizations"])
     if status == "success":
+        per = settings.every * max(len(its) - 1, 1)
         message = (f"integrated {settings.n_steps} steps to t = {settings.t_end:g} with "
-                   f"{int(its.sum())} Newton iterations ({its[1:].mean() / settings.every if len(its) > 1 else 0:.2f} per step)")
+                   f"{int(its.sum())} Newton iterations ({its.sum() / per:.2f} per step) and "
+                   f"{int(n_fact.sum())} factorizations of the iteration matrix ({n_fact.sum() / per:.2f} per step)")
     lam = np.concatenate(lists["lam"])
     return DynamicSolution(
         time=np.concatenate(lists["t"]), q=np.concatenate(lists["q"]), v=np.concatenate(lists["v"]),
-        iterations=its, residual=np.concatenate(lists["residual"]),
+        iterations=its, factorizations=np.concatenate(lists["factorizations"]),
+        residual=np.concatenate(lists["residual"]),
         kinetic=np.concatenate(lists["kinetic"]), strain=np.concatenate(lists["strain"]),
         potential=np.concatenate(lists["potential"]),
         joint_forces=tuple(np.asarray(k) * lam[:, j, : jt.n_constraints] for j, jt in enumerate(model.joints)),

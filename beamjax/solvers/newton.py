@@ -17,7 +17,7 @@ and no longer shrinks — is accepted with status ``ROUNDOFF`` (the achieved res
 from __future__ import annotations
 
 import functools
-from typing import Callable
+from typing import Callable, Optional
 
 import equinox as eqx
 import jax
@@ -40,6 +40,13 @@ STATUS_MESSAGES = {
 
 # A stalled residual is accepted only below this relative level: above it, a stall is a failure.
 _STALL_ACCEPT = 1e-5
+# Modified Newton: an iteration with kept factors that lowers the residual by less than this
+# factor asks for a new factorization (kept factors contract the residual by ~1e-2 per iteration
+# in smooth motion; a rate this poor means the iteration matrix has changed too much).
+_SLOW_CONTRACTION = 0.25
+
+
+NEWTON_METHODS = ("full", "modified")
 
 
 class NewtonResult(eqx.Module):
@@ -51,6 +58,10 @@ class NewtonResult(eqx.Module):
         residual: relative residual at ``q``.
         status: int32 status code (SUCCESS, ROUNDOFF, MAX_ITERATIONS, NONFINITE).
         history: (max_iterations + 1,) relative residual per iteration (NaN past the end).
+        factors: ``method="modified"``: the `beamjax.linalg.BandFactors` of the last iteration
+            matrix factored, for the caller's next solve (``"full"``: zeros, not kept).
+        factored: () bool, ``factors`` hold a factorization (always False for ``"full"``).
+        factorizations: int32, iteration matrices evaluated and factored in this solve.
     """
 
     q: jax.Array
@@ -58,6 +69,9 @@ class NewtonResult(eqx.Module):
     residual: jax.Array
     status: jax.Array
     history: jax.Array
+    factors: _linalg.BandFactors
+    factored: jax.Array
+    factorizations: jax.Array
 
     @property
     def converged(self):
@@ -68,51 +82,95 @@ def newton_solve(
     fn: Callable,
     q0: jax.Array,
     *,
+    bandwidth: int,
     tolerance: float,
     max_iterations: int,
     line_search: int = 4,
     state_scale: jax.Array = 1.0,
+    method: str = "full",
+    refactor_after: int = 3,
+    factors: Optional[_linalg.BandFactors] = None,
+    factored=False,
 ) -> NewtonResult:
-    """Solve r(q) = 0 by Newton–Raphson with backtracking.
+    """Solve r(q) = 0 by Newton–Raphson (full or modified) with backtracking.
 
-    The residual/tangent function is traced **once**: every pass of the loop evaluates ``fn`` at a
-    trial point ``q + α Δq``; an improving trial (or the last allowed halving) is accepted and gives
-    the next Newton direction, otherwise α is halved. A trial improves when it lowers ‖r‖ or the
-    slope |Δqᵀ r(q + αΔq)| below 0.8 |Δqᵀ r(q)| (Crisfield's test).
+    The Newton function is traced once per kind of use: every pass of the loop evaluates it at a
+    trial point ``q + α Δq``; a trial that improves (or the last allowed halving) is accepted and
+    gives the next direction, otherwise α is halved. A trial improves when it lowers ‖r‖ or the slope
+    |Δqᵀ r(q + αΔq)| below 0.8 |Δqᵀ r(q)| (Crisfield's test).
+
+    Methods (``method``, static):
+
+    * ``"full"``: residual and iteration matrix are evaluated at every trial point (sharing
+      their work), the matrix is factored where a direction is needed (quadratic convergence).
+    * ``"modified"``: the trials evaluate the residual alone, and
+      the factors are kept — across the iterations of this solve and, passed in
+      as ``factors``, from earlier solves (the time steps before) — and the matrix is evaluated
+      and factored anew at the current iterate only when (a) no factors are available, (b) a
+      direction from kept factors did not lower the residual (that trial is rejected: no line
+      search with stale factors), (c) it lowered the residual by less than a factor 4
+      (``_SLOW_CONTRACTION``), or (d) ``refactor_after`` iterations of this solve used the same
+      factors without converging. After (b)–(d) the solve goes on as full Newton (a hard step
+      gets quadratic convergence back). Convergence is judged on the true residual,
+      so the converged state meets the same tolerance; what changes is the cost: residual
+      evaluations and back-substitutions instead of tangents and factorizations.
 
     Args:
-        fn: q (n, 6) -> (r (n, 6), band (n, 2w+1, 6, 6), ref scalar): residual, block-banded tangent
-            ∂r/∂q and the reference norm of the relative residual. Pure and traceable.
+        fn: ``fn(q, matrix)`` with q (n, 6) and ``matrix`` a static bool -> ``(r, band, ref,
+            scale)``: the residual r (n, 6) whose root is sought (the right-hand side of the
+            linear solves), its iteration matrix band (n, 2w+1, 6, 6) ≈ ∂r/∂q (None when
+            ``matrix`` is False: then nothing of it need be computed), the reference norm of the
+            relative residual, and row weights (n,) of the *measured* residual
+            ``r * scale[:, None]`` (convergence is ``‖r · scale‖ / ref ≤ tolerance``). Pure.
         q0: (n, 6) initial iterate.
+        bandwidth: the block half-bandwidth w of the band (static int).
         tolerance: target relative residual.
         max_iterations: static cap on accepted Newton iterations.
-        line_search: static number of step halvings allowed when the residual grows.
+        line_search: static number of step halvings allowed when the residual grows (directions
+            from fresh factors only).
         state_scale: scalar size of the state (e.g. a model length) for the round-off test.
+        method: ``"full"`` or ``"modified"`` (static).
+        refactor_after: (d) above, static int >= 1 (``"modified"`` only).
+        factors: factors of an earlier iteration matrix of the same shape, reused by
+            ``"modified"`` while ``factored`` is true (ignored by ``"full"``).
+        factored: bool (may be traced): ``factors`` hold a factorization.
 
     Returns:
         `NewtonResult`.
     """
+    if method not in NEWTON_METHODS:
+        raise ValueError(f"newton = {method!r} is invalid; choose one of {', '.join(NEWTON_METHODS)}")
+    if int(refactor_after) != refactor_after or refactor_after < 1:
+        raise ValueError(f"refactor_after = {refactor_after!r} is invalid: need an integer >= 1")
     dtype = q0.dtype
     eps = jnp.finfo(dtype).eps
+    modified = method == "modified"
+    if factors is None or not modified:
+        factors, factored = _linalg.empty_factors(q0.shape[0], bandwidth, q0.shape[1], dtype), False
 
-    def cond(s):
-        return s["status"] < 0
-
-    def body(s):
+    def trial(s):
+        """One pass: the residual at the trial point, its acceptance, the status, and the next
+        direction from the current factors (or a request ``want`` to factor at the iterate)."""
         q_t = s["q"] + s["alpha"] * s["dq"]
-        r, band, ref = fn(q_t)
-        rn = jnp.linalg.norm(r)
+        r, band, ref, scale = fn(q_t, not modified)
+        rm = r * scale[:, None]
+        rn = jnp.linalg.norm(rm)
         finite = jnp.isfinite(rn) & jnp.all(jnp.isfinite(q_t))
         # accept a trial that lowers the residual norm, or that lowers the energy-like slope
         # |Δqᵀ r(q + αΔq)| below 0.8 |Δqᵀ r(q)| (Crisfield's line-search test: a residual norm
         # mixes forces of very different stiffness, e.g. the axial residual of a slender beam)
-        slope = jnp.abs(jnp.vdot(s["dq"], r))
+        slope = jnp.abs(jnp.vdot(s["dq"], rm))
         improved = finite & ((rn <= s["rn"]) | (slope <= 0.8 * s["slope"]))
         # the direction that led here: at round-off size it cannot be judged by the residual
         dqn = jnp.linalg.norm(s["dq"])
         q_norm = jnp.linalg.norm(q_t) + state_scale * jnp.sqrt(q_t.size)
         tiny = ~s["first"] & (dqn <= 1e3 * eps * q_norm)
-        accept = s["first"] | improved | (finite & tiny) | (s["ls"] >= line_search)
+        # a direction from kept (stale) factors must lower the residual, else it is rejected and
+        # the matrix is factored at the current iterate (no line search on a stale direction)
+        stale = ~s["first"] & ~s["fresh"]
+        reject = stale & ~(finite & ((rn < s["rn"]) | tiny))
+        accept = s["first"] | jnp.where(stale, ~reject,
+                                         improved | (finite & tiny) | (s["ls"] >= line_search))
         it = s["it"] + jnp.where(accept & ~s["first"], 1, 0)
         res = rn / ref
         # at the floor: the increment is at round-off size and no longer shrinking
@@ -130,18 +188,37 @@ def newton_solve(
                 ),
             ),
         ).astype(jnp.int32)
-        need_dir = accept & (status < 0)
-        dq_new = jax.lax.cond(
-            need_dir,
-            lambda: -_linalg.band_solve(_linalg.band_factor(band), r.reshape(-1)).reshape(q_t.shape),
-            lambda: s["dq"],
-        )
+        need_dir = (accept & (status < 0)) | reject
+        chord = s["chord"] + jnp.where(accept & ~s["first"], 1, 0)
+        if modified:
+            slow = stale & accept & (rn > _SLOW_CONTRACTION * s["rn"])
+            failing = reject | slow | (chord >= refactor_after)  # the kept factors do not do
+            want = need_dir & (~s["factored"] | failing | s["hard"])
+            hard = s["hard"] | (need_dir & failing)
+        else:
+            want, hard = jnp.zeros((), bool), s["hard"]
+        q_b = jnp.where(accept, q_t, s["q"])
+        r_b = jnp.where(accept, r, s["r"])
+
+        def direction(F):
+            return F, -_linalg.band_solve(F, r_b.reshape(-1)).reshape(q_t.shape)
+
+        if modified:  # from the kept factors
+            F, dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s["F"]), lambda: (s["F"], s["dq"]))
+        else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
+            # the factors are not carried (a copy of them per pass costs more than it is worth)
+            F, dq_new = s["F"], jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band))[1],
+                                             lambda: s["dq"])
         return {
-            "slope": jnp.where(need_dir, jnp.abs(jnp.vdot(dq_new, r)), s["slope"]),
-            "q": jnp.where(accept, q_t, s["q"]),
+            **s,
+            "F": F,
+            "slope": jnp.where(need_dir & ~want, jnp.abs(jnp.vdot(dq_new, r_b * scale[:, None])), s["slope"]),
+            "scale": scale,
+            "q": q_b,
+            "r": r_b,
             "dq": dq_new,
-            "alpha": jnp.where(accept, jnp.ones((), dtype), 0.5 * s["alpha"]),
-            "ls": jnp.where(accept, 0, s["ls"] + 1),
+            "alpha": jnp.where(accept | reject, jnp.ones((), dtype), 0.5 * s["alpha"]),
+            "ls": jnp.where(accept | reject, 0, s["ls"] + 1),
             "rn": jnp.where(accept, rn, s["rn"]),
             "res": jnp.where(accept, res, s["res"]),
             "it": it,
@@ -149,11 +226,35 @@ def newton_solve(
             "step_prev": jnp.where(accept & ~s["first"], dqn, s["step_prev"]),
             "first": jnp.zeros((), bool),
             "hist": s["hist"].at[it].set(jnp.where(accept, res, s["hist"][it])),
+            "fresh": jnp.where(need_dir, not modified, s["fresh"]),
+            "factored": s["factored"],
+            "n_factor": s["n_factor"] + jnp.where(need_dir & (not modified), 1, 0),
+            "chord": chord,
+            "want": want,
+            "hard": hard,
         }
+
+    def factor(s):
+        """The iteration matrix at the iterate, factored, and the Newton direction from it."""
+        F = _linalg.band_factor(fn(s["q"], True)[1])
+        dq = -_linalg.band_solve(F, s["r"].reshape(-1)).reshape(s["q"].shape)
+        return {**s, "F": F, "dq": dq, "slope": jnp.abs(jnp.vdot(dq, s["r"] * s["scale"][:, None])),
+                "factored": jnp.ones((), bool), "fresh": jnp.ones((), bool), "chord": jnp.int32(0),
+                "n_factor": s["n_factor"] + 1, "want": jnp.zeros((), bool)}
+
+    def body(s):
+        if not modified:
+            return trial(s)
+        # evaluating the matrix inside a lax.cond costs ≈ 20 % more than the same work in a loop
+        # body on XLA:CPU (2 x 16 bi-pendulum), but it runs rarely; a second loop would compile
+        # the residual twice
+        return trial(jax.lax.cond(s["want"], factor, lambda s: s, s))
 
     init = {
         "slope": jnp.asarray(jnp.inf, dtype),
+        "scale": jnp.ones(q0.shape[0], dtype),
         "q": q0,
+        "r": jnp.zeros_like(q0),
         "dq": jnp.zeros_like(q0),
         "alpha": jnp.ones((), dtype),
         "ls": jnp.int32(0),
@@ -164,9 +265,17 @@ def newton_solve(
         "step_prev": jnp.asarray(jnp.inf, dtype),
         "first": jnp.ones((), bool),
         "hist": jnp.full((max_iterations + 1,), jnp.nan, dtype),
+        "F": factors,
+        "factored": jnp.asarray(factored, bool),
+        "fresh": jnp.zeros((), bool),
+        "chord": jnp.int32(0),
+        "n_factor": jnp.int32(0),
+        "want": jnp.zeros((), bool),
+        "hard": jnp.zeros((), bool),
     }
-    s = jax.lax.while_loop(cond, body, init)
-    return NewtonResult(q=s["q"], iterations=s["it"], residual=s["res"], status=s["status"], history=s["hist"])
+    s = jax.lax.while_loop(lambda s: s["status"] < 0, body, init)
+    return NewtonResult(q=s["q"], iterations=s["it"], residual=s["res"], status=s["status"], history=s["hist"],
+                        factors=s["F"], factored=s["factored"], factorizations=s["n_factor"])
 
 
 # ----------------------------------------------------------------------------------------------

@@ -94,22 +94,27 @@ def _reference_norm(model, r, z, t, ramp=True, inertia=None):
     return jnp.maximum(ext + reac + ine, floor)
 
 
-def constrained_system(model, z, t, k, p, target, length, *, ramp=True, inertia=None, full=True):
+def constrained_system(model, z, t, k, p, target, length, *, ramp=True, inertia=None, full=True, matrix=True):
     """The Newton function of statics and of one generalized-α step.
 
-    Returns (r, band, ref): supports applied, and the joint rows scaled by ref / (k · length) so
-    that one relative residual measures both the force balance (‖R‖ / ref) and the constraint
-    violation (‖Φ‖ / length) (row scaling leaves the Newton step unchanged)."""
-    r, band = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full)
-    # a measure and a row scaling, not part of the equations (the root does not depend on them):
+    Returns (r, band, ref, scale): the residual and its iteration matrix with the supports
+    applied (band None when ``matrix`` is False: the residual alone), the reference norm ref, and
+    the row weights of the *measured* residual, ``scale`` (n_blocks,): 1 on node rows, ref / (k ·
+    length) on joint rows, so that one relative residual ‖r · scale‖ / ref measures both the
+    force balance (‖R‖ / ref) and the constraint violation (‖Φ‖ / length). The weights are a
+    measure only: the linear solves use r and band as they are (whose joint rows kΦ, kB are
+    scaled like the node rows by k), so factors of an earlier iterate stay valid for a modified
+    Newton step however ref changes."""
+    r, band = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full, matrix=matrix)
+    # a measure and a row weighting, not part of the equations (the root does not depend on them):
     # no derivative (the norm of a zero reaction vector would give 0/0 in implicit derivatives)
     ref = jax.lax.stop_gradient(_reference_norm(model, r, z, t, ramp, inertia))
     r, band = model.apply_supports(r, band, z, target)
     if model.n_joints:
         scale = jnp.where(jnp.asarray(model.block_is_joint), ref / (k * length), 1.0)
-        r = r * scale[:, None]
-        band = band * scale[:, None, None, None]
-    return r, band, ref
+    else:
+        scale = jnp.ones(model.n_blocks, r.dtype)
+    return r, band, ref, scale
 
 
 def model_length(model):
@@ -122,14 +127,14 @@ def _stiffness_scale(model):
     return model.translational_stiffness_scale()
 
 
-def _static_system(z, args, target=None, length=None):
+def _static_system(z, args, target=None, length=None, matrix=True):
     """The static Newton function of ``z`` at load factor ``t``: ``args = (model, t, k)``.
     ``target`` and ``length`` (functions of ``args``) may be passed precomputed, so that a Newton
     loop does not recompute them every iteration."""
     model, t, k = args
     target = model.support_target(t) if target is None else target
     length = model_length(model) if length is None else length
-    return constrained_system(model, z, t, k, k, target, length)
+    return constrained_system(model, z, t, k, k, target, length, matrix=matrix)
 
 
 def _load_step(model, z, t, k, settings: StaticSettings):
@@ -137,8 +142,9 @@ def _load_step(model, z, t, k, settings: StaticSettings):
     z = jnp.where(model.block_fixed, target, z)
     length = model_length(model)
     res = newton_solve(
-        lambda zz: _static_system(zz, (model, t, k), target, length),
+        lambda zz, matrix: _static_system(zz, (model, t, k), target, length, matrix),
         z,
+        bandwidth=model.w,
         tolerance=settings.tolerance,
         max_iterations=settings.max_iterations,
         line_search=settings.line_search,

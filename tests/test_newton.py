@@ -1,0 +1,110 @@
+"""The Newton core (`beamjax.solvers.newton`): full and modified Newton on a banded test problem.
+
+The problem: a chain of n_blocks blocks of 6 unknowns with a block-tridiagonal SPD matrix A and a
+cubic stiffening, r(q) = A q + c q³ − f (its Jacobian A + 3c diag(q²) is block tridiagonal). Its
+root is found by both methods to the tolerance; what differs is how often the Jacobian is
+evaluated and factored.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from beamjax import linalg
+from beamjax.solvers.newton import MAX_ITERATIONS, ROUNDOFF, SUCCESS, newton_solve
+
+N_BLOCKS, B, W = 8, 6, 1
+
+
+def _problem(c=0.5, load=1.0, seed=0):
+    rng = np.random.default_rng(seed)
+    n = N_BLOCKS * B
+    A = np.zeros((n, n))
+    for i in range(N_BLOCKS):
+        for j in range(max(0, i - 1), min(N_BLOCKS, i + 2)):
+            A[i * B:(i + 1) * B, j * B:(j + 1) * B] = rng.normal(size=(B, B)) * (0.3 if i != j else 1.0)
+    A = (A + A.T) / 2 + n * np.eye(n)  # symmetric, diagonally dominant
+    A = np.where(np.abs(np.arange(n)[:, None] // B - np.arange(n)[None, :] // B) <= 1, A, 0.0)
+    f = load * rng.normal(size=(N_BLOCKS, B)) * n
+    A, f = jnp.asarray(A), jnp.asarray(f)
+
+    def r_of(q):
+        return (A @ q.reshape(-1)).reshape(q.shape) + c * q**3 - f
+
+    def fn(q, matrix):
+        band = linalg.band_from_dense(A + 3 * c * jnp.diag(q.reshape(-1) ** 2), B, W) if matrix else None
+        return r_of(q), band, jnp.linalg.norm(f), jnp.ones(N_BLOCKS)
+
+    return fn, r_of, f
+
+
+def _solve(fn, q0, **kw):
+    return jax.jit(lambda q: newton_solve(fn, q, bandwidth=W, tolerance=1e-12, max_iterations=30,
+                                          line_search=0, **kw))(q0)
+
+
+def test_full_and_modified_find_the_same_root():
+    fn, r_of, f = _problem()
+    q0 = jnp.zeros((N_BLOCKS, B))
+    full = _solve(fn, q0)
+    mod = _solve(fn, q0, method="modified")
+    for res in (full, mod):
+        assert int(res.status) <= ROUNDOFF
+        assert float(jnp.linalg.norm(r_of(res.q)) / jnp.linalg.norm(f)) <= 1e-12
+    np.testing.assert_allclose(mod.q, full.q, rtol=0, atol=1e-12 * float(jnp.abs(full.q).max()))
+    # full Newton: one factorization per iteration (the converged iterate needs none); quadratic
+    assert int(full.factorizations) == int(full.iterations)
+    hist = np.asarray(full.history)[: int(full.iterations) + 1]
+    assert hist[-1] < 1e-3 * hist[-2] ** 1.5 or hist[-1] < 1e-14
+    # modified: fewer factorizations, more (cheap) iterations
+    assert int(mod.factorizations) < int(full.factorizations)
+    assert int(mod.iterations) > int(full.iterations)
+    print(f"\nfull: {int(full.iterations)} iterations / {int(full.factorizations)} factorizations; "
+          f"modified: {int(mod.iterations)} / {int(mod.factorizations)}")
+
+
+def test_modified_reuses_factors_of_an_earlier_solve():
+    """The factors of the solve at one load, passed to the solve at a nearby load, need no new
+    factorization ("time steps" of a slowly changing problem); full Newton ignores them."""
+    fn, r_of, f = _problem(load=1.0)
+    first = _solve(fn, jnp.zeros((N_BLOCKS, B)), method="modified")
+    fn2, r_of2, f2 = _problem(load=1.01)
+    again = _solve(fn2, first.q, method="modified", factors=first.factors, factored=True,
+                   refactor_after=10)
+    assert int(again.status) <= ROUNDOFF and int(again.factorizations) == 0 and int(again.iterations) >= 1
+    assert float(jnp.linalg.norm(r_of2(again.q)) / jnp.linalg.norm(f2)) <= 1e-12
+    full = _solve(fn2, first.q, factors=first.factors, factored=True)
+    assert int(full.factorizations) == int(full.iterations) >= 1
+
+
+def test_modified_refactors_when_kept_factors_are_bad():
+    """Factors of a wrong matrix (−A: every direction raises the residual) are rejected at the
+    first trial; the solve factors at the iterate and converges like full Newton from there."""
+    fn, r_of, f = _problem()
+    q0 = jnp.zeros((N_BLOCKS, B))
+    bad = linalg.band_factor(-fn(q0, True)[1])
+    res = _solve(fn, q0, method="modified", factors=bad, factored=True)
+    assert int(res.status) <= ROUNDOFF and int(res.factorizations) >= 1
+    assert float(jnp.linalg.norm(r_of(res.q)) / jnp.linalg.norm(f)) <= 1e-12
+    # not factored: the kept factors are not used at all
+    res2 = _solve(fn, q0, method="modified", factors=bad, factored=False)
+    assert int(res2.status) <= ROUNDOFF and int(res2.factorizations) >= 1
+
+
+def test_failure_is_reported():
+    fn, _, _ = _problem(c=5.0, load=50.0)
+    res = jax.jit(lambda q: newton_solve(fn, q, bandwidth=W, tolerance=1e-12, max_iterations=2,
+                                         line_search=0, method="modified"))(jnp.zeros((N_BLOCKS, B)))
+    assert int(res.status) == MAX_ITERATIONS and int(res.iterations) == 2
+    assert int(SUCCESS) == 0
+
+
+def test_invalid_options():
+    fn, _, _ = _problem()
+    q0 = jnp.zeros((N_BLOCKS, B))
+    with pytest.raises(ValueError, match="newton = 'quasi'"):
+        newton_solve(fn, q0, bandwidth=W, tolerance=1e-10, max_iterations=5, method="quasi")
+    with pytest.raises(ValueError, match="refactor_after = 0"):
+        newton_solve(fn, q0, bandwidth=W, tolerance=1e-10, max_iterations=5, method="modified",
+                     refactor_after=0)
