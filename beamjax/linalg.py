@@ -326,41 +326,27 @@ def _block_lu_pure(D):
     return A[perm], perm
 
 
-def _lower_solve(lu, y, transpose=False):
-    """``L^{-1} y`` (or ``L^{-T} y``) with the unit lower factor in ``lu``; y (b, m)."""
-    b = lu.shape[-1]
+def _lower_solve(lu, y):
+    """``L^{-1} y`` with the unit lower factor in ``lu``; y (b, m)."""
     L = jnp.tril(lu, -1)
-    if transpose:
-        L = L.T
-    order = range(b) if not transpose else range(b - 1, -1, -1)
     x = y
-    for i in order:
+    for i in range(lu.shape[-1]):
         x = x.at[i].add(-jnp.sum(L[i][:, None] * x, axis=0))  # L[i, i] = 0: solved rows only
     return x
 
 
-def _upper_solve(lu, y, transpose=False):
-    """``U^{-1} y`` (or ``U^{-T} y``) with the upper factor in ``lu``; y (b, m)."""
-    b = lu.shape[-1]
-    U = jnp.triu(lu)
+def _upper_solve(lu, y):
+    """``U^{-1} y`` with the upper factor in ``lu``; y (b, m)."""
     d = jnp.diagonal(lu)
-    N = U - jnp.diag(d)
-    if transpose:
-        N = N.T
-    order = range(b - 1, -1, -1) if not transpose else range(b)
+    N = jnp.triu(lu) - jnp.diag(d)
     x = y
-    for i in order:
+    for i in range(lu.shape[-1] - 1, -1, -1):
         x = x.at[i].set((x[i] - jnp.sum(N[i][:, None] * x, axis=0)) / d[i])  # solved rows only
     return x
 
 
 def _lu_solve_pure(lu, perm, y):
     return _upper_solve(lu, _lower_solve(lu, y[perm]))
-
-
-def _lu_solve_t_pure(lu, perm, y):
-    t = _lower_solve(lu, _upper_solve(lu, y, transpose=True), transpose=True)
-    return jnp.zeros_like(t).at[perm].set(t)
 
 
 @_lapack_unless_batched(_block_lu_pure)
@@ -378,15 +364,6 @@ def _lu_solve(lu, perm, y):
     return tri(lu, z, left_side=True, lower=False)
 
 
-@_lapack_unless_batched(_lu_solve_t_pure)
-def _lu_solve_t(lu, perm, y):
-    """``D^{-T} y`` for y (b, m), from ``D[perm] = L U`` (``D^T = U^T L^T P``)."""
-    tri = lax.linalg.triangular_solve
-    s = tri(lu, y, left_side=True, lower=False, transpose_a=True)
-    t = tri(lu, s, left_side=True, lower=True, transpose_a=True, unit_diagonal=True)
-    return jnp.zeros_like(t).at[perm].set(t)
-
-
 # ----------------------------------------------------------------------------------------------
 # factorization
 # ----------------------------------------------------------------------------------------------
@@ -399,6 +376,8 @@ class BandFactors(eqx.Module):
         lu: (n, b, b) packed LU of the pivot blocks ``D_k = U_kk``: ``D_k[perm_k] = L U``
             (partial pivoting; unit lower L below the diagonal, U on and above it).
         perm: (n, b) int32 row permutation of each pivot block (partial pivoting).
+        inv: (n, b, b) ``D_k^{-1}`` (from the LU): the solves apply it as one product per
+            block row, where two triangular solves and a permutation were three kernels.
         lower: (n, w, b, b), ``lower[k, r] = L_{k+1+r, k} = S_{k+1+r, k} D_k^{-1}``.
         upper: (n, w, b, b), ``upper[k, r] = U_{k, k+1+r}``.
         min_pivot: () smallest ``|diag|`` of the U factors of all pivot blocks.
@@ -412,6 +391,7 @@ class BandFactors(eqx.Module):
 
     lu: jax.Array
     perm: jax.Array
+    inv: jax.Array
     lower: jax.Array
     upper: jax.Array
     min_pivot: jax.Array
@@ -539,22 +519,21 @@ def _factor(band) -> BandFactors:
         top = jnp.concatenate([S, col[:, None]], axis=1)  # (w, w+1, b, b)
         W = jnp.concatenate([top, row[None]], axis=0)  # (w+1, w+1, b, b), rows/cols k..k+w
         lu, perm = _block_lu(W[0, 0])
+        inv = _lu_solve(lu, perm, jnp.eye(b, dtype=dtype))
         upper = W[0, 1:]
         if w > 0:
-            Lt = W[1:, 0]  # S_{k+1+r, k}
-            # L_r = Lt_r D^{-1}  <=>  L_r^T = D^{-T} Lt_r^T: one transposed LU solve, w*b columns
-            rhs = Lt.transpose(2, 0, 1).reshape(b, w * b)
-            lower = _lu_solve_t(lu, perm, rhs).reshape(b, w, b).transpose(1, 2, 0)
+            lower = jnp.einsum("rab,bc->rac", W[1:, 0], inv)  # L_r = S_{k+1+r, k} D^{-1}
             S_new = W[1:, 1:] - jnp.einsum("rab,cbd->rcad", lower, upper)
         else:
             lower = jnp.zeros((0, b, b), dtype)
             S_new = S
         d = jnp.abs(jnp.diagonal(lu))
-        return S_new, (lu, perm, lower, upper, jnp.min(d), jnp.max(d))
+        return S_new, (lu, perm, inv, lower, upper, jnp.min(d), jnp.max(d))
 
-    _, (lu, perm, lower, upper, dmin, dmax) = lax.scan(step, S0, (new_col, new_row))
-    finite = jnp.all(jnp.isfinite(lu)) & jnp.all(jnp.isfinite(lower)) & jnp.all(jnp.isfinite(upper))
-    return BandFactors(lu, perm, lower, upper, jnp.min(dmin), jnp.max(dmax), finite, n_blocks=n_blocks, group=1)
+    _, (lu, perm, inv, lower, upper, dmin, dmax) = lax.scan(step, S0, (new_col, new_row))
+    finite = jnp.all(jnp.isfinite(inv)) & jnp.all(jnp.isfinite(lower)) & jnp.all(jnp.isfinite(upper))
+    return BandFactors(lu, perm, inv, lower, upper, jnp.min(dmin), jnp.max(dmax), finite, n_blocks=n_blocks,
+                       group=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -565,12 +544,6 @@ def _factor(band) -> BandFactors:
 def _factors_shape(factors: BandFactors) -> tuple[int, int, int]:
     n_blocks, w, b = factors.lower.shape[:3]
     return n_blocks, w, factors.lu.shape[-1]
-
-
-def _pad_tail(x, w):
-    """(pending window (w, b) = x[0:w], entering rows (n, b) = x[w:w+n]) with zero padding."""
-    xp = jnp.pad(x, ((0, w), (0, 0)))
-    return xp[:w], xp[w:]
 
 
 def band_solve(factors: BandFactors, rhs) -> jax.Array:
@@ -590,26 +563,36 @@ def band_solve(factors: BandFactors, rhs) -> jax.Array:
 
 
 def _solve(factors: BandFactors, rb):
-    """``A x = rb`` on the grouped blocks: rb (n, B) -> x (n, B)."""
+    """``A x = rb`` on the grouped blocks (block tridiagonal or diagonal): rb (n, B) -> x (n, B).
+
+    Forward ``y_k = rb_k - L_{k,k-1} y_{k-1}``, backward ``x_k = D_k^{-1} (y_k - U_{k,k+1} x_{k+1})``:
+    each a scan whose step is two or three fused products (its carry one block)."""
     n_blocks, w, b = _factors_shape(factors)
-    pending0, entering = _pad_tail(rb, w)
+    if w == 0:
+        return jnp.einsum("kab,kb->ka", factors.inv, rb)
+    _check_grouped(w)
+    L = jnp.concatenate([jnp.zeros((1, b, b), rb.dtype), factors.lower[:-1, 0]], axis=0)  # L_{k,k-1}
 
-    def forward(P, inputs):
-        r_new, L = inputs
-        full = jnp.concatenate([P, r_new[None]], axis=0)  # rows k..k+w
-        y = full[0]
-        return full[1:] - jnp.einsum("rab,b->ra", L, y), y
+    def forward(y_prev, inputs):
+        r, Lk = inputs
+        y = r - Lk @ y_prev
+        return y, y
 
-    _, y = lax.scan(forward, pending0, (entering, factors.lower))
+    _, y = lax.scan(forward, jnp.zeros(b, rb.dtype), (rb, L))
 
-    def backward(X, inputs):  # X = x_{k+1..k+w}
-        yk, lu, perm, U = inputs
-        x = _lu_solve(lu, perm, (yk - jnp.einsum("rab,rb->a", U, X))[:, None])[:, 0]
-        return jnp.concatenate([x[None], X], axis=0)[:w], x
+    def backward(x_next, inputs):
+        yk, inv, U = inputs
+        x = inv @ (yk - U @ x_next)
+        return x, x
 
-    X0 = jnp.zeros((w, b), y.dtype)
-    _, x = lax.scan(backward, X0, (y, factors.lu, factors.perm, factors.upper), reverse=True)
+    _, x = lax.scan(backward, jnp.zeros(b, rb.dtype), (y, factors.inv, factors.upper[:, 0]), reverse=True)
     return x
+
+
+def _check_grouped(w):
+    if w != 1:
+        raise ValueError(f"the solves take the factors of band_factor (block tridiagonal in pivot blocks), "
+                         f"got factors with {w} off-diagonal pivot blocks")
 
 
 def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
@@ -629,25 +612,27 @@ def band_solve_transpose(factors: BandFactors, rhs) -> jax.Array:
 
 
 def _solve_transpose(factors: BandFactors, rb):
-    """``A^T x = rb`` on the grouped blocks: rb (n, B) -> x (n, B)."""
+    """``A^T x = rb`` on the grouped blocks: rb (n, B) -> x (n, B). ``A^T = U^T L^T``: forward
+    ``z_k = D_k^{-T} (rb_k - U_{k-1,k}^T z_{k-1})``, backward ``x_k = z_k - L_{k+1,k}^T x_{k+1}``."""
     n_blocks, w, b = _factors_shape(factors)
-    pending0, entering = _pad_tail(rb, w)
+    if w == 0:
+        return jnp.einsum("kba,kb->ka", factors.inv, rb)
+    _check_grouped(w)
+    U = jnp.concatenate([jnp.zeros((1, b, b), rb.dtype), factors.upper[:-1, 0]], axis=0)  # U_{k-1,k}
 
-    def forward(P, inputs):
-        r_new, lu, perm, U = inputs
-        full = jnp.concatenate([P, r_new[None]], axis=0)
-        z = _lu_solve_t(lu, perm, full[0][:, None])[:, 0]
-        return full[1:] - jnp.einsum("rab,a->rb", U, z), z
+    def forward(z_prev, inputs):
+        r, inv, Uk = inputs
+        z = inv.T @ (r - Uk.T @ z_prev)
+        return z, z
 
-    _, z = lax.scan(forward, pending0, (entering, factors.lu, factors.perm, factors.upper))
+    _, z = lax.scan(forward, jnp.zeros(b, rb.dtype), (rb, factors.inv, U))
 
-    def backward(X, inputs):  # X = x_{k+1..k+w}
-        zk, L = inputs
-        x = zk - jnp.einsum("rab,ra->b", L, X)
-        return jnp.concatenate([x[None], X], axis=0)[:w], x
+    def backward(x_next, inputs):
+        zk, Lk = inputs
+        x = zk - Lk.T @ x_next
+        return x, x
 
-    X0 = jnp.zeros((w, b), z.dtype)
-    _, x = lax.scan(backward, X0, (z, factors.lower), reverse=True)
+    _, x = lax.scan(backward, jnp.zeros(b, rb.dtype), (z, factors.lower[:, 0]), reverse=True)
     return x
 
 

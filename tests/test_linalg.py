@@ -424,7 +424,7 @@ def test_vmap_equals_loop_and_no_retrace():
 
     xs, g, min_pivot, max_pivot, ok = batched(bands, rhss)
     for k in range(3):
-        np.testing.assert_allclose(xs[k], _solve(bands[k], rhss[k]), rtol=1e-13)
+        np.testing.assert_allclose(xs[k], _solve(bands[k], rhss[k]), rtol=1e-12)  # pure vs LAPACK pivots
         np.testing.assert_allclose(xs[k], np.linalg.solve(la.band_to_dense(bands[k]), rhss[k]),
                                    rtol=1e-10)
         # gradient of |x|^2 w.r.t. rhs: 2 A^{-T} x

@@ -201,17 +201,15 @@ def newton_solve(
         r_b = jnp.where(accept, r, s["r"])
 
         def direction(F):
-            return F, -_linalg.band_solve(F, r_b.reshape(-1)).reshape(q_t.shape)
+            return -_linalg.band_solve(F, r_b.reshape(-1)).reshape(q_t.shape)
 
         if modified:  # from the kept factors
-            F, dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s["F"]), lambda: (s["F"], s["dq"]))
+            dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s["F"]), lambda: s["dq"])
         else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
             # the factors are not carried (a copy of them per pass costs more than it is worth)
-            F, dq_new = s["F"], jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band))[1],
-                                             lambda: s["dq"])
+            dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s["dq"])
         return {
             **s,
-            "F": F,
             "slope": jnp.where(need_dir & ~want, jnp.abs(jnp.vdot(dq_new, r_b * scale[:, None])), s["slope"]),
             "scale": scale,
             "q": q_b,
@@ -237,10 +235,7 @@ def newton_solve(
     def factor(s):
         """The iteration matrix at the iterate, factored, and the Newton direction from it."""
         F = _linalg.band_factor(fn(s["q"], True)[1])
-        dq = -_linalg.band_solve(F, s["r"].reshape(-1)).reshape(s["q"].shape)
-        return {**s, "F": F, "dq": dq, "slope": jnp.abs(jnp.vdot(dq, s["r"] * s["scale"][:, None])),
-                "factored": jnp.ones((), bool), "fresh": jnp.ones((), bool), "chord": jnp.int32(0),
-                "n_factor": s["n_factor"] + 1, "want": jnp.zeros((), bool)}
+        return F, -_linalg.band_solve(F, s["r"].reshape(-1)).reshape(s["q"].shape)
 
     def body(s):
         if not modified:
@@ -248,7 +243,13 @@ def newton_solve(
         # evaluating the matrix inside a lax.cond costs ≈ 20 % more than the same work in a loop
         # body on XLA:CPU (2 x 16 bi-pendulum), but it runs rarely; a second loop would compile
         # the residual twice
-        return trial(jax.lax.cond(s["want"], factor, lambda s: s, s))
+        want = s["want"]
+        F, dq = jax.lax.cond(want, factor, lambda s: (s["F"], s["dq"]), s)
+        slope = jnp.abs(jnp.vdot(dq, s["r"] * s["scale"][:, None]))
+        return trial({**s, "F": F, "dq": dq, "slope": jnp.where(want, slope, s["slope"]),
+                      "factored": s["factored"] | want, "fresh": s["fresh"] | want,
+                      "chord": jnp.where(want, 0, s["chord"]), "n_factor": s["n_factor"] + jnp.where(want, 1, 0),
+                      "want": jnp.zeros((), bool)})
 
     init = {
         "slope": jnp.asarray(jnp.inf, dtype),
