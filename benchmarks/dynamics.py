@@ -139,17 +139,21 @@ def main():
                   f"({r['step_cpu_s'] * 1e3:6.3f}) {r['wall_per_simulated_second_s']:10.2f} "
                   f"{r['iterations_per_step']:8.2f} {r['factorizations_per_step']:9.3f} "
                   f"{r['iteration_wall_s'] * 1e3:8.3f}", flush=True)
-    summary = summarize(rows)
-    print("summary:", json.dumps(summary, indent=1))
+            write(rows)  # after every row: a run that dies keeps what it measured
+            jax.clear_caches()  # LLVM ran out of memory at N = 512 with all earlier programs alive
+    print("summary:", json.dumps(summarize(rows), indent=1))
+    print(f"wrote {OUT}")
+
+
+def write(rows):
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({
         "question": __doc__.split("\n\n")[1],
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(),
                     "load_average": list(os.getloadavg()), "jax": jax.__version__,
                     "backend": jax.default_backend(), "xla_flags": os.environ.get("XLA_FLAGS", "")},
-        "rows": rows, "summary": summary,
+        "rows": rows, "summary": summarize(rows),
     }, indent=1))
-    print(f"wrote {OUT}")
 
 
 if __name__ == "__main__":
