@@ -373,14 +373,12 @@ class BandFactors(eqx.Module):
     """Block LU factors ``A = L U`` of a band matrix (output of :func:`band_factor`).
 
     Fields (``n = n_blocks``):
-        lu: (n, b, b) packed LU of the pivot blocks ``D_k = U_kk``: ``D_k[perm_k] = L U``
-            (partial pivoting; unit lower L below the diagonal, U on and above it).
-        perm: (n, b) int32 row permutation of each pivot block (partial pivoting).
-        inv: (n, b, b) ``D_k^{-1}`` (from the LU): the solves apply it as one product per
-            block row, where two triangular solves and a permutation were three kernels.
+        inv: (n, b, b) ``D_k^{-1}`` of the pivot blocks ``D_k = U_kk`` (from their LU with
+            partial pivoting, ``D_k[perm] = L U``): the solves apply it as one product per block
+            row, where two triangular solves and a permutation were three kernels.
         lower: (n, w, b, b), ``lower[k, r] = L_{k+1+r, k} = S_{k+1+r, k} D_k^{-1}``.
         upper: (n, w, b, b), ``upper[k, r] = U_{k, k+1+r}``.
-        min_pivot: () smallest ``|diag|`` of the U factors of all pivot blocks.
+        min_pivot: () smallest ``|diag|`` of the U factors of the pivot blocks' LU.
         max_pivot: () largest ``|diag|``.
         finite: () bool, all factors finite.
 
@@ -389,8 +387,6 @@ class BandFactors(eqx.Module):
     ``n = ceil(n_blocks / group)`` pivot blocks of order ``group * block``.
     """
 
-    lu: jax.Array
-    perm: jax.Array
     inv: jax.Array
     lower: jax.Array
     upper: jax.Array
@@ -403,7 +399,7 @@ class BandFactors(eqx.Module):
     @property
     def block(self) -> int:
         """Block size b of the matrix that was factored."""
-        return self.lu.shape[-1] // self.group
+        return self.inv.shape[-1] // self.group
 
     @property
     def pivot_ratio(self) -> jax.Array:
@@ -418,9 +414,9 @@ class BandFactors(eqx.Module):
             rtol: relative pivot threshold; default ``n_blocks * b * eps`` (the usual rank
                 tolerance). An exactly singular leading block gives a ratio near or below eps.
         """
-        n_blocks, b = self.perm.shape[-2:]
+        n_blocks, b = self.inv.shape[-3:-1]
         if rtol is None:
-            rtol = n_blocks * b * jnp.finfo(self.lu.dtype).eps
+            rtol = n_blocks * b * jnp.finfo(self.inv.dtype).eps
         return self.finite & (self.min_pivot > rtol * self.max_pivot)
 
 
@@ -491,7 +487,7 @@ def _grouped_solve(core, factors: BandFactors, rhs):
     ``rhs`` in the caller's shape: blocks grouped (zero padded) in, ungrouped out."""
     n_blocks, b, g = factors.n_blocks, factors.block, factors.group
     rb, restore = _blocked(rhs, n_blocks, b)
-    rb = rb.astype(jnp.result_type(rb.dtype, factors.lu.dtype))
+    rb = rb.astype(jnp.result_type(rb.dtype, factors.inv.dtype))
     n_g = -(-n_blocks // g)
     x = core(factors, jnp.pad(rb, ((0, n_g * g - n_blocks), (0, 0))).reshape(n_g, g * b))
     return restore(x.reshape(-1, b)[:n_blocks])
@@ -528,12 +524,11 @@ def _factor(band) -> BandFactors:
             lower = jnp.zeros((0, b, b), dtype)
             S_new = S
         d = jnp.abs(jnp.diagonal(lu))
-        return S_new, (lu, perm, inv, lower, upper, jnp.min(d), jnp.max(d))
+        return S_new, (inv, lower, upper, jnp.min(d), jnp.max(d))
 
-    _, (lu, perm, inv, lower, upper, dmin, dmax) = lax.scan(step, S0, (new_col, new_row))
+    _, (inv, lower, upper, dmin, dmax) = lax.scan(step, S0, (new_col, new_row))
     finite = jnp.all(jnp.isfinite(inv)) & jnp.all(jnp.isfinite(lower)) & jnp.all(jnp.isfinite(upper))
-    return BandFactors(lu, perm, inv, lower, upper, jnp.min(dmin), jnp.max(dmax), finite, n_blocks=n_blocks,
-                       group=1)
+    return BandFactors(inv, lower, upper, jnp.min(dmin), jnp.max(dmax), finite, n_blocks=n_blocks, group=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -543,7 +538,7 @@ def _factor(band) -> BandFactors:
 
 def _factors_shape(factors: BandFactors) -> tuple[int, int, int]:
     n_blocks, w, b = factors.lower.shape[:3]
-    return n_blocks, w, factors.lu.shape[-1]
+    return n_blocks, w, factors.inv.shape[-1]
 
 
 def band_solve(factors: BandFactors, rhs) -> jax.Array:

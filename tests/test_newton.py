@@ -108,3 +108,12 @@ def test_invalid_options():
     with pytest.raises(ValueError, match="refactor_after = 0"):
         newton_solve(fn, q0, bandwidth=W, tolerance=1e-10, max_iterations=5, method="modified",
                      refactor_after=0)
+
+
+def test_dynamic_settings_name_the_newton_key():
+    from beamjax.solvers.dynamic import DynamicSettings
+
+    with pytest.raises(ValueError, match="analysis.newton = 'quasi' is invalid; choose one of full, modified"):
+        DynamicSettings(t_end=1.0, dt=1e-3, newton="quasi")
+    with pytest.raises(ValueError, match="analysis.refactor_after = 0 is invalid"):
+        DynamicSettings(t_end=1.0, dt=1e-3, refactor_after=0)

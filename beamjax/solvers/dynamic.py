@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import linalg as _linalg
 from ..rotation import rescale_rates
 from .newton import NEWTON_METHODS, ROUNDOFF, implicit_root, newton_solve, stop_gradient
 from .static import constrained_system, model_length
@@ -72,8 +73,9 @@ class DynamicSettings(eqx.Module):
         line_search: step halvings of a Newton iteration whose residual grew.
         newton: "modified" (default) or "full" (`newton_solve`): "modified" keeps the factored
             iteration matrix across iterations and time steps and factors it anew only when
-            an iteration with it fails to lower the residual or ``refactor_after`` iterations of
-            one step have not converged; "full" evaluates and factors it at every iteration.
+            an iteration with it fails to lower the residual, lowers it by less than 4x, or
+            ``refactor_after`` iterations of one step have not converged; "full" evaluates and
+            factors it at every iteration.
             Both converge to the same tolerance.
         refactor_after: see ``newton``.
         differentiable: no step cuts (a failed step ends the run), so that the time loop is
@@ -301,8 +303,6 @@ def _no_factors(model, settings, dtype):
     """The reuse carry of `_advance` before any factorization (None for ``newton = "full"``)."""
     if settings.newton != "modified":
         return None
-    from .. import linalg as _linalg
-
     return (_linalg.empty_factors(model.n_blocks, model.w, 6, dtype), jnp.zeros((), bool), jnp.zeros((), dtype))
 
 
@@ -359,8 +359,6 @@ run_chunk = eqx.filter_jit(_run_chunk, compiler_options=COMPILER_OPTIONS)
 
 def _initial_state(model, settings: DynamicSettings):
     """State at t = 0 from rest, and the scaling k = p of the joints (FORMULATION §7–8)."""
-    from .. import linalg as _linalg
-
     dtype = model.X.dtype
     am, af, gamma, beta = alpha_coefficients(jnp.asarray(settings.rho_inf, dtype))
     h = settings.dt

@@ -59,7 +59,7 @@ class NewtonResult(eqx.Module):
         status: int32 status code (SUCCESS, ROUNDOFF, MAX_ITERATIONS, NONFINITE).
         history: (max_iterations + 1,) relative residual per iteration (NaN past the end).
         factors: ``method="modified"``: the `beamjax.linalg.BandFactors` of the last iteration
-            matrix factored, for the caller's next solve (``"full"``: zeros, not kept).
+            matrix factored, for the caller's next solve (``"full"``: None, not kept).
         factored: () bool, ``factors`` hold a factorization (always False for ``"full"``).
         factorizations: int32, iteration matrices evaluated and factored in this solve.
     """
@@ -145,7 +145,9 @@ def newton_solve(
     dtype = q0.dtype
     eps = jnp.finfo(dtype).eps
     modified = method == "modified"
-    if factors is None or not modified:
+    if not modified:  # full Newton carries no factors between its passes
+        factors, factored = None, False
+    elif factors is None:
         factors, factored = _linalg.empty_factors(q0.shape[0], bandwidth, q0.shape[1], dtype), False
 
     def trial(s):
