@@ -22,8 +22,9 @@ the nodes, node ``j`` receiving ``ell/2 f_theta(J_j, theta_j, theta_dot_j, theta
 
 Iteration mass (paper [P59], the paper's choice): ``M_j = diag(., ell/2 T_j^T J_j T_j)``; the
 centrifugal and gyroscopic tangents ``d f/d q`` and ``d f/d q_dot`` are dropped from the iteration
-matrix but the forces stay in the residual. The full tangents are available by ``jax.jacfwd``
-(``*_tangents``); ``d f/d theta_ddot`` equals the iteration mass exactly.
+matrix but the forces stay in the residual. The full tangents are available in closed form
+(``*_tangents``, equal to ``jax.jacfwd`` of the forces to round-off); ``d f/d theta_ddot``
+equals the iteration mass exactly.
 
 Units: ``m`` mass per length (kg/m), ``J`` rotary inertia per length (kg m) for beams; ``mass``
 (kg) and ``inertia`` (kg m^2) for a :class:`PointMass`; forces in N (per unit length for the
@@ -37,7 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 import equinox as eqx
 
-from .rotation import tangent, tangent_derivative
+from .rotation import (kinematics, second_coefficients, skew, tangent, tangent_derivative, tangent_derivative_rate,
+                       tangent_second_derivative)
 
 __all__ = [
     "reference_inertia",
@@ -153,9 +155,9 @@ def rotational_inertia_force(J, theta, theta_dot, theta_ddot):
     Returns:
         (3,) force in units of ``J`` / s^2 (N m for kg m^2).
     """
-    T = tangent(theta)
+    _, T, coeffs = kinematics(theta)
     omega = _mv(T, theta_dot)
-    omega_dot = _mv(T, theta_ddot) + _mv(tangent_derivative(theta, theta_dot), theta_dot)
+    omega_dot = _mv(T, theta_ddot) + _mv(tangent_derivative(theta, theta_dot, coeffs), theta_dot)
     return _mv(T.T, _mv(J, omega_dot) + jnp.cross(omega, _mv(J, omega)))
 
 
@@ -167,7 +169,21 @@ def _mv(A, x):
 
 
 def rotational_inertia_tangents(J, theta, theta_dot, theta_ddot):
-    """Full tangents of :func:`rotational_inertia_force` by ``jax.jacfwd``.
+    """Full tangents of :func:`rotational_inertia_force`, in closed form.
+
+    With ``g = J Omega_dot + Omega x J Omega`` (so ``f = T^T g``), ``G = skew(Omega) J -
+    skew(J Omega)`` (``d(Omega x J Omega)/d Omega``), ``Xi_v = Xi(theta; theta_dot)`` (F18),
+    ``T^T = T(-theta)``:
+
+    * ``C = d f/d theta_dot = T^T [J (Xi_v + X_v) + G T]``, ``X_v`` =
+      `beamjax.rotation.tangent_derivative_rate` ``(theta, theta_dot)`` (``d(Xi(theta; v)
+      theta_dot)/d v``);
+    * ``K = d f/d theta = -Xi(-theta; g) + T^T [J (Xi(theta; theta_ddot) + P) + G Xi_v]``, ``P`` =
+      `beamjax.rotation.tangent_second_derivative` ``(theta, theta_dot, theta_dot)``;
+    * ``M = d f/d theta_ddot = T^T J T`` (the paper's iteration mass).
+
+    Equal to ``jax.jacfwd`` of the force to round-off (tested), at a fraction of its program: the
+    factor path of every time step traces and compiles this per node.
 
     Args:
         J, theta, theta_dot, theta_ddot: as in :func:`rotational_inertia_force`.
@@ -176,7 +192,19 @@ def rotational_inertia_tangents(J, theta, theta_dot, theta_ddot):
         (K, C, M), each (3, 3): ``K = d f/d theta`` (centrifugal/gyroscopic "stiffness"),
         ``C = d f/d theta_dot`` (gyroscopic "damping"), ``M = d f/d theta_ddot = T^T J T``.
     """
-    return jax.jacfwd(rotational_inertia_force, argnums=(1, 2, 3))(J, theta, theta_dot, theta_ddot)
+    _, T, coeffs = kinematics(theta)
+    xi_v = tangent_derivative(theta, theta_dot, coeffs)
+    omega = T @ theta_dot
+    omega_dot = T @ theta_ddot + xi_v @ theta_dot
+    J_omega = J @ omega
+    g = J @ omega_dot + jnp.cross(omega, J_omega)
+    G = skew(omega) @ J - skew(J_omega)
+    coeffs2 = second_coefficients(theta @ theta, coeffs)
+    P = tangent_second_derivative(theta, theta_dot, theta_dot, coeffs, coeffs2)
+    C = T.T @ (J @ (xi_v + tangent_derivative_rate(theta, theta_dot, coeffs)) + G @ T)
+    K = (-tangent_derivative(-theta, g, coeffs)
+         + T.T @ (J @ (tangent_derivative(theta, theta_ddot, coeffs) + P) + G @ xi_v))
+    return K, C, T.T @ J @ T
 
 
 def rotational_iteration_mass(J, theta):
@@ -226,8 +254,14 @@ def node_inertia_force(mass, J, q, q_dot, q_ddot):
 
 
 def node_inertia_tangents(mass, J, q, q_dot, q_ddot):
-    """Full tangents ``(d f/d q, d f/d q_dot, d f/d q_ddot)`` of :func:`node_inertia_force`, each (6, 6)."""
-    return jax.jacfwd(node_inertia_force, argnums=(2, 3, 4))(mass, J, q, q_dot, q_ddot)
+    """Full tangents ``(d f/d q, d f/d q_dot, d f/d q_ddot)`` of :func:`node_inertia_force`, each
+    (6, 6): ``blockdiag(0, K)``, ``blockdiag(0, C)``, ``blockdiag(mass I_3, M)`` with (K, C, M) of
+    :func:`rotational_inertia_tangents`."""
+    K, C, M = rotational_inertia_tangents(J, q[3:], q_dot[3:], q_ddot[3:])
+    dtype = K.dtype
+    zero = jnp.zeros((6, 6), dtype)
+    return (zero.at[3:, 3:].set(K), zero.at[3:, 3:].set(C),
+            zero.at[:3, :3].set(mass * jnp.eye(3, dtype=dtype)).at[3:, 3:].set(M))
 
 
 def node_iteration_mass(mass, J, q):
@@ -288,17 +322,13 @@ def element_inertia_tangents(X_e, E_e, q_e, v_e, a_e, m, J, lumped=False):
     From the structure of (F30) with the §5 discretisation: the translational part ``(c ⊗ I_3) ü``
     gives ``d f_u/d ü = c ⊗ I_3`` only; the rotational part of node j depends on
     ``(θ_j, θ̇_j, θ̈_j)`` alone, so each tangent has two 3x3 rotational diagonal blocks,
-    ``ell/2 (∂f_θ/∂θ, ∂f_θ/∂θ̇)`` by ``jax.jacfwd`` of the node kernel (6 directions, not the 36 of
-    the whole element) and ``ell/2 TᵀJT`` in ``d f/d a`` (the iteration mass, exact).
+    ``ell/2 (∂f_θ/∂θ, ∂f_θ/∂θ̇)`` of the node kernel (:func:`rotational_inertia_tangents`, closed
+    form) and ``ell/2 TᵀJT`` in ``d f/d a`` (the iteration mass, exact).
     """
     ell, c, J_nodes = _element_data(X_e, E_e, q_e, m, J, lumped)
     q, v, a = (jnp.reshape(x, (2, 6))[:, 3:] for x in (q_e, v_e, a_e))
 
-    def node(Jn, th, thd, thdd):
-        K, C = jax.jacfwd(rotational_inertia_force, argnums=(1, 2))(Jn, th, thd, thdd)
-        return K, C, rotational_iteration_mass(Jn, th)
-
-    K, C, M = (0.5 * ell * x for x in jax.vmap(node)(J_nodes, q, v, a))  # (2, 3, 3) each
+    K, C, M = (0.5 * ell * x for x in jax.vmap(rotational_inertia_tangents)(J_nodes, q, v, a))  # (2, 3, 3) each
     dtype = K.dtype
 
     def blocks(rot, trans=None):

@@ -57,7 +57,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .rotation import exp_map_minus_identity, skew, tangent
+from .rotation import kinematics, skew
 
 __all__ = [
     "JOINT_KINDS",
@@ -274,8 +274,9 @@ class AbstractJoint(eqx.Module):
     def _kinematics(self, qA, qB, tangents=False):
         """``(u_A, Lambda_A - I, u_B, Lambda_B - I)`` of the two nodes, ``+ (T_A^T, T_B^T)`` (F16)."""
         qA, qB = self._states(qA, qB)
-        kin = (qA[:3], exp_map_minus_identity(qA[3:]), qB[:3], exp_map_minus_identity(qB[3:]))
-        return kin + (tangent(qA[3:]).T, tangent(qB[3:]).T) if tangents else kin
+        (dLA, TA, _), (dLB, TB, _) = kinematics(qA[3:]), kinematics(qB[3:])  # one set of coefficients each
+        kin = (qA[:3], dLA, qB[:3], dLB)
+        return kin + (TA.T, TB.T) if tangents else kin
 
     def _finish(self, B):
         """Zero the node-A columns of a grounded joint."""

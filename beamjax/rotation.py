@@ -55,6 +55,9 @@ __all__ = [
     "tangent",
     "tangent_inv",
     "tangent_derivative",
+    "second_coefficients",
+    "tangent_derivative_rate",
+    "tangent_second_derivative",
     "kinematics",
     "rescale",
     "rescale_rates",
@@ -76,6 +79,17 @@ _SERIES = np.array(
             Fraction((-1) ** k, factorial(2 * k + 3)),
             Fraction((-1) ** (k + 1) * (k + 1), factorial(2 * k + 4)),
             Fraction((-1) ** (k + 1) * (k + 1), factorial(2 * k + 5)),
+        ]
+        for k in range(SERIES_TERMS)
+    ],
+    dtype=float,
+)
+# ... and of (c2'', c3'') (FORMULATION §4 extended: the inertia tangents of F30 need them)
+_SERIES2 = np.array(
+    [
+        [
+            Fraction((-1) ** k * (k + 1) * (k + 2), factorial(2 * k + 6)),
+            Fraction((-1) ** k * (k + 1) * (k + 2), factorial(2 * k + 7)),
         ]
         for k in range(SERIES_TERMS)
     ],
@@ -109,15 +123,17 @@ def coefficients(t2):
         (tc * s - 2.0 * one_minus_cos) / (2.0 * tc2 * tc2),
         (3.0 * s - tc * (2.0 + co)) / (2.0 * tc2 * tc2 * tc),
     )
-    # Horner for the five series at once (a trailing axis of 5: a few vector operations instead
-    # of 5 x 15 scalar ones, which is what tracing and compiling every element kernel pays for)
-    table = jnp.asarray(_SERIES, ts2.dtype)  # float32 inputs keep float32 coefficients
-    x = ts2[..., None]
-    acc = jnp.broadcast_to(table[-1], x.shape[:-1] + (5,))
+    # Horner for the five series at once, on a trailing axis of 5, with the table's rows as
+    # literals (two element-wise operations per term, which XLA fuses with their neighbours; a
+    # contraction over a table of powers halved the operations but split the element kernels
+    # and cost ~40 % of a time step)
+    rows = _SERIES.astype(ts2.dtype)  # float32 inputs keep float32 coefficients
+    x = jnp.broadcast_to(ts2[..., None], ts2.shape + (5,))
+    acc = jnp.broadcast_to(jnp.asarray(rows[-1]), x.shape)
     for k in range(SERIES_TERMS - 2, -1, -1):
-        acc = acc * x + table[k]
-    series = [acc[..., i] for i in range(5)]
-    c1, c2, c3, dc2, dc3 = (jnp.where(small, a, b) for a, b in zip(series, closed))
+        acc = acc * x + rows[k]
+    c1, c2, c3, dc2, dc3 = (c[..., 0] for c in jnp.split(jnp.where(small[..., None], acc,
+                                                                      jnp.stack(closed, axis=-1)), 5, axis=-1))
     c4 = -dc2 / c2
     return c1, c2, c3, c4, dc2, dc3
 
@@ -187,18 +203,19 @@ def tangent(theta):
     return kinematics(theta)[1]
 
 
-def tangent_inv(theta):
+def tangent_inv(theta, coeffs=None):
     """Inverse tangent ``T^{-1} = I + skew(theta)/2 + c4 skew(theta)^2`` (F16).
 
     Args:
         theta: (3,) total rotation vector (rad), ``|theta| < 2 pi``.
+        coeffs: optional precomputed ``coefficients(theta . theta)``.
 
     Returns:
         (3, 3) matrix.
     """
     theta = _float(theta)
     t2 = theta @ theta
-    c4 = coefficients(t2)[3]
+    c4 = (coefficients(t2) if coeffs is None else coeffs)[3]
     return jnp.eye(3, dtype=theta.dtype) + 0.5 * skew(theta) + c4 * _skew_squared(theta, t2)
 
 
@@ -252,6 +269,95 @@ def tangent_derivative(theta, v, coeffs=None):
     )
 
 
+def second_coefficients(t2, coeffs=None):
+    """``(c2'', c3'')``, the second derivatives in ``t2`` of ``c2`` and ``c3`` (FORMULATION §4).
+
+    From ``c1' = (c3 - c2)/2``, ``c2' = (c1 - 2 c2)/(2 t2)``, ``c3' = (c2 - 3 c3)/(2 t2)``:
+    ``c2'' = (c1' - 4 c2')/(2 t2)`` and ``c3'' = (c2' - 5 c3')/(2 t2)``, used for
+    ``t2 >= SERIES_T2``; below, their Taylor series (``c2''(0) = 1/360``, ``c3''(0) = 1/2520``).
+    Needed by :func:`tangent_second_derivative` only.
+
+    Args:
+        t2: ``theta . theta`` (any shape).
+        coeffs: optional precomputed ``coefficients(t2)``.
+
+    Returns:
+        two arrays of the shape of ``t2``.
+    """
+    t2 = _float(t2)
+    _, c2, c3, _, dc2, dc3 = coefficients(t2) if coeffs is None else coeffs
+    small = t2 < SERIES_T2
+    ts2 = jnp.where(small, t2, 0.0)
+    tc2 = jnp.where(small, SERIES_T2, t2)
+    rows = _SERIES2.astype(ts2.dtype)
+    x = jnp.broadcast_to(ts2[..., None], ts2.shape + (2,))
+    acc = jnp.broadcast_to(jnp.asarray(rows[-1]), x.shape)
+    for k in range(SERIES_TERMS - 2, -1, -1):
+        acc = acc * x + rows[k]
+    closed2 = (0.5 * (c3 - c2) - 4.0 * dc2) / (2.0 * tc2)
+    closed3 = (dc2 - 5.0 * dc3) / (2.0 * tc2)
+    return jnp.where(small, acc[..., 0], closed2), jnp.where(small, acc[..., 1], closed3)
+
+
+def tangent_derivative_rate(theta, w, coeffs=None):
+    """``d(Xi(theta; v) w)/d v`` at fixed ``theta`` and ``w`` (3, 3): with ``r = theta . w``,
+    ``-c2 skew(w) - 2 c2' r skew(theta) + c3 (w theta^T + theta w^T - 2 r I)
+    + 2 c3' r (theta theta^T - t2 I)`` (the derivative of (F18), linear in ``v``).
+
+    With ``v = w = theta_dot``: ``d(T_dot theta_dot)/d theta_dot = Xi(theta; theta_dot) +
+    tangent_derivative_rate(theta, theta_dot)``: the gyroscopic tangent of (F30).
+
+    Args:
+        theta: (3,) rotation vector (rad); w: (3,); coeffs: optional ``coefficients(t2)``.
+
+    Returns:
+        (3, 3), units of ``w`` per radian.
+    """
+    theta = _float(theta)
+    w = _float(w)
+    t2 = theta @ theta
+    _, c2, c3, _, dc2, dc3 = coefficients(t2) if coeffs is None else coeffs
+    r = theta @ w
+    eye = jnp.eye(3, dtype=w.dtype)
+    return (-c2 * skew(w) - 2.0 * dc2 * r * skew(theta)
+            + c3 * (jnp.outer(w, theta) + jnp.outer(theta, w) - 2.0 * r * eye)
+            + 2.0 * dc3 * r * _skew_squared(theta, t2))
+
+
+def tangent_second_derivative(theta, v, w, coeffs=None, coeffs2=None):
+    """``d(Xi(theta; v) w)/d theta`` at fixed ``v`` and ``w`` (3, 3): the second derivative of
+    ``T(theta) v`` contracted with ``w`` (from (F18) with ``d c/d theta = 2 c' theta^T``).
+
+    With ``s = theta . v``, ``r = theta . w``, ``n = theta x v``:
+    ``2 c2' (v x w) theta^T - 4 c2'' r n theta^T + 2 c2' r skew(v) - 2 c2' n w^T
+    + 2 c3' (s w + (v.w) theta - 2 r v) theta^T + c3 (w v^T + (v.w) I - 2 v w^T)
+    + 2 r [2 c3'' (s theta - t2 v) theta^T + c3' (theta v^T + s I - 2 v theta^T)]
+    + 2 c3' (s theta - t2 v) w^T``.
+
+    Args:
+        theta: (3,) rotation vector (rad); v, w: (3,).
+        coeffs, coeffs2: optional ``coefficients(t2)`` and ``second_coefficients(t2)``.
+
+    Returns:
+        (3, 3), units of ``v w`` per radian^2.
+    """
+    theta, v, w = _float(theta), _float(v), _float(w)
+    t2 = theta @ theta
+    coeffs = coefficients(t2) if coeffs is None else coeffs
+    _, c2, c3, _, dc2, dc3 = coeffs
+    d2c2, d2c3 = second_coefficients(t2, coeffs) if coeffs2 is None else coeffs2
+    s, r, vw = theta @ v, theta @ w, v @ w
+    n = jnp.cross(theta, v)
+    p = s * theta - t2 * v
+    eye = jnp.eye(3, dtype=v.dtype)
+    col = (2.0 * dc2 * jnp.cross(v, w) - 4.0 * d2c2 * r * n
+           + 2.0 * dc3 * (s * w + vw * theta - 2.0 * r * v) + 4.0 * d2c3 * r * p)  # the "... theta^T" terms
+    return (jnp.outer(col, theta)
+            + 2.0 * dc2 * r * skew(v) + jnp.outer(2.0 * dc3 * p - 2.0 * dc2 * n, w)
+            + c3 * (jnp.outer(w, v) + vw * eye - 2.0 * jnp.outer(v, w))
+            + 2.0 * r * dc3 * (jnp.outer(theta, v) + s * eye - 2.0 * jnp.outer(v, theta)))
+
+
 def _rescaled(theta):
     """(needs_rescale, theta*) with theta* = theta (1 - 2 pi k / |theta|), k = ceil((t - pi)/2pi)."""
     t2 = theta @ theta
@@ -301,11 +407,13 @@ def rescale_rates(theta, theta_dot, theta_ddot, *more_ddots):
     theta = _float(theta)
     theta_dot = _float(theta_dot)
     big, theta_s = _rescaled(theta)
-    t_inv_s = tangent_inv(theta_s)
-    T = tangent(theta)
+    _, T, coeffs = kinematics(theta)
+    coeffs_s = coefficients(theta_s @ theta_s)
+    t_inv_s = tangent_inv(theta_s, coeffs_s)
     td_s = t_inv_s @ (T @ theta_dot)
     # T_dot theta_dot - T_dot* theta_dot*, common to every second derivative
-    gyro = tangent_derivative(theta, theta_dot) @ theta_dot - tangent_derivative(theta_s, td_s) @ td_s
+    gyro = (tangent_derivative(theta, theta_dot, coeffs) @ theta_dot
+            - tangent_derivative(theta_s, td_s, coeffs_s) @ td_s)
     ddots = []
     for dd in (theta_ddot,) + more_ddots:
         dd = _float(dd)

@@ -185,6 +185,18 @@ def test_full_tangents_match_central_differences(state):
     np.testing.assert_allclose(M, ine.rotational_iteration_mass(J_RAND, th), rtol=1e-14, atol=1e-14)
 
 
+_JACFWD_TANGENTS = jax.jit(jax.jacfwd(ine.rotational_inertia_force, argnums=(1, 2, 3)))
+
+
+@pytest.mark.parametrize("state", range(len(STATES)))
+def test_closed_form_tangents_equal_jacfwd(state):
+    """The closed-form K, C, M equal jax.jacfwd of the force to round-off (an independent route:
+    autodiff through T, Xi and the coefficients' series / closed forms)."""
+    th, td, tdd = STATES[state]
+    for mine, ref in zip(tangents(J_RAND, th, td, tdd), _JACFWD_TANGENTS(J_RAND, th, td, tdd)):
+        np.testing.assert_allclose(mine, ref, rtol=0, atol=1e-13 * float(jnp.max(jnp.abs(ref))))
+
+
 @pytest.mark.parametrize("state", range(len(STATES)))
 def test_iteration_mass_symmetric_positive_definite(state):
     th = STATES[state][0]
@@ -264,6 +276,8 @@ def test_point_mass_force_mass_and_energy():
     np.testing.assert_allclose(M[:3, :3], 4.0 * np.eye(3), atol=0)
     np.testing.assert_allclose(Kt[:, :3], 0.0, atol=0)  # nothing depends on u
     np.testing.assert_allclose(Ct[:, :3], 0.0, atol=0)  # nor on u_dot
+    for mine, ref in zip((Kt, Ct, Mt), jax.jacfwd(ine.node_inertia_force, argnums=(2, 3, 4))(4.0, J, q, v, a)):
+        np.testing.assert_allclose(mine, ref, rtol=0, atol=1e-13 * float(jnp.max(jnp.abs(ref))))
     # f = M a + f_gyr(a = 0): the inertia force is affine in the acceleration
     np.testing.assert_allclose(f, M @ a + f_gyr, rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(T, 2.0 * v[:3] @ v[:3] + ine.rotational_kinetic_energy(J, q[3:], v[3:]), rtol=1e-14)

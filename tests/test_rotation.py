@@ -21,10 +21,13 @@ from beamjax.rotation import (
     exp_map_minus_identity,
     rescale,
     rescale_rates,
+    second_coefficients,
     skew,
     tangent,
     tangent_derivative,
+    tangent_derivative_rate,
     tangent_inv,
+    tangent_second_derivative,
 )
 
 PREC = 50
@@ -372,6 +375,27 @@ def test_tangent_derivative_is_jacobian_of_T_v():
     np.testing.assert_allclose(got, ref, atol=4e-15)
     v = jnp.array([0.2, -1.0, 0.7])
     np.testing.assert_allclose(tangent_derivative(jnp.zeros(3), v), 0.5 * skew(v), atol=0)
+
+
+def test_second_derivative_kernels_match_jacfwd():
+    """second_coefficients = d(c2', c3')/d t2 (autodiff through both branches); the closed-form
+    derivatives of Xi(theta; v) w with respect to theta and v equal jax.jacfwd of it, on both
+    sides of SERIES_T2 and at theta = 0."""
+    t2 = jnp.array([0.0, 1e-12, 1e-3, 0.7, 3.9999, 4.0, 4.5, 9.0, 30.0])
+    got = jax.jit(jax.vmap(lambda x: jnp.stack(second_coefficients(x))))(t2)
+    ref = jax.jit(jax.vmap(lambda x: jnp.stack([jax.grad(lambda y: coefficients(y)[i])(x) for i in (4, 5)])))(t2)
+    np.testing.assert_allclose(got, ref, rtol=4e-15, atol=0)
+    np.testing.assert_allclose(got[0], [1 / 360, 1 / 2520], rtol=1e-15)
+    th = jnp.concatenate([_random_thetas(8, seed=5), jnp.array([[0.0, 0.0, 0.0], [2.5, -1.0, 0.3]])])
+    rng = np.random.default_rng(6)
+    v, w = (jnp.asarray(rng.normal(size=(10, 3))) for _ in range(2))
+    X = lambda t, a, b: tangent_derivative(t, a) @ b
+    ref_t, ref_v = jax.jit(jax.vmap(jax.jacfwd(X, argnums=(0, 1))))(th, v, w)
+    got_t = jax.jit(jax.vmap(tangent_second_derivative))(th, v, w)
+    got_v = jax.jit(jax.vmap(tangent_derivative_rate))(th, w)
+    for got, ref in ((got_t, ref_t), (got_v, ref_v)):
+        np.testing.assert_allclose(got, ref, atol=1e-14 * float(jnp.max(jnp.abs(ref))))
+    assert float(jnp.max(jnp.abs(ref_t))) > 0.1  # not a vacuous comparison
 
 
 def test_skew():
