@@ -57,7 +57,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .rotation import kinematics, skew
+from .rotation import kinematics, skew, tangent_derivative
 
 __all__ = [
     "JOINT_KINDS",
@@ -206,6 +206,35 @@ def _slide_jac(uA, dLA, uB, r0, b0, TAt):
     return jnp.concatenate([-bA, jnp.cross(bA, d) @ TAt, bA, jnp.zeros_like(bA)], axis=1)
 
 
+def _rotated_hessian(theta, coeffs, T, a, y):
+    """(3,3) ``d^2 (y . Lambda(theta) v)/d theta^2`` at ``a = Lambda v``, ``y`` fixed:
+    ``Xi(theta; a x y) + T skew(y) skew(a) T^T`` (from ``d a = -skew(a) T^T d theta``, F17, F18)."""
+    eye = jnp.eye(3, dtype=a.dtype)
+    return tangent_derivative(theta, jnp.cross(a, y), coeffs) + T @ (jnp.outer(a, y) - (a @ y) * eye) @ T.T
+
+
+def _dot_hessian(kin, a0, b0, w):
+    """θ-blocks ``(AA, AB, BB)`` of ``sum_i w_i d^2(a_i . b_i)`` for dot rows ``a_i = Lambda_A a0_i``,
+    ``b_i = Lambda_B b0_i`` (``a0, b0`` (m,3), ``w`` (m,)): with ``c = sum w_i a_i x b_i`` and
+    ``S = sum w_i (a_i b_i^T - (a_i . b_i) I)`` (= ``sum w_i skew(b_i) skew(a_i)``),
+    ``AA = Xi_A(c) + T_A S T_A^T``, ``BB = Xi_B(-c) + T_B S^T T_B^T``, ``AB = -T_A S^T T_B^T``."""
+    thA, thB, dLA, dLB, TA, TB, cA, cB = kin
+    a, b = a0 + a0 @ dLA.T, b0 + b0 @ dLB.T
+    c = jnp.sum(w[:, None] * jnp.cross(a, b), axis=0)
+    S = jnp.einsum("i,ij,ik->jk", w, a, b) - jnp.sum(w * jnp.sum(a * b, axis=1)) * jnp.eye(3, dtype=a.dtype)
+    AA = tangent_derivative(thA, c, cA) + TA @ S @ TA.T
+    BB = tangent_derivative(thB, -c, cB) + TB @ S.T @ TB.T
+    return AA, -TA @ S.T @ TB.T, BB
+
+
+def _assemble_hessian(AA, AB=None, BB=None, PA=None, PB=None):
+    """(12,12) from the blocks of ``[u_A, theta_A, u_B, theta_B]``: θ_Aθ_A ``AA``, θ_Aθ_B ``AB``,
+    θ_Bθ_B ``BB``, and θ_A-u_A ``PA``, θ_A-u_B ``PB`` (rows θ_A), each (3,3) or None (zero)."""
+    z = jnp.zeros_like(AA)
+    AB, BB, PA, PB = (z if x is None else x for x in (AB, BB, PA, PB))
+    return jnp.block([[z, PA.T, z, z], [PA, AA, PB, AB], [z, PB.T, z, z], [z, AB.T, z, BB]])
+
+
 # --------------------------------------------------------------------------------------------
 # the joints
 
@@ -240,9 +269,14 @@ class AbstractJoint(eqx.Module):
         """(n_c, 12) constraint gradient B = dPhi/d[qA, qB]."""
 
     def hessian_term(self, qA, qB, t, weights):
-        """``K_lambda = sum_i w_i d^2 Phi_i / d[qA, qB]^2`` (12, 12), by ``jax.jacfwd`` of the
-        closed-form ``B^T w`` (one forward pass over 12 directions: half the program of
-        ``jax.hessian`` of ``w^T Phi``, equal to it to round-off, tested).
+        """``K_lambda = sum_i w_i d^2 Phi_i / d[qA, qB]^2`` (12, 12), in closed form.
+
+        Every row of Phi is a spherical, dot, slide or drive row (module docstring), each a
+        function of ``u`` and of vectors ``Lambda v`` carried by the nodes, whose weighted second
+        derivative is ``Xi(theta; a x y) + T skew(y) skew(a) T^T`` (`_rotated_hessian`) plus, for
+        the products of two such vectors (dot rows) or of one with ``u`` (slide rows), the products
+        of their first derivatives. Equal to ``jax.hessian`` of ``w^T Phi`` to round-off (tested for
+        every kind), at a fraction of the program of ``jax.jacfwd`` of ``B^T w``.
 
         With ``w = k lambda + p Phi`` this is the "full" option of (F35) (FORMULATION §7): the
         geometric stiffness of the constraint forces, which the paper drops ([P87]: it assumes
@@ -257,8 +291,23 @@ class AbstractJoint(eqx.Module):
         if w.shape != (self.n_constraints,):
             raise ValueError(f"weights: expected shape ({self.n_constraints},) for a {self.kind} joint, "
                              f"got {w.shape}")
-        H = jax.jacfwd(lambda q: self.jacobian(q[:6], q[6:], t).T @ w)(jnp.concatenate([qA, qB]))
-        return 0.5 * (H + H.T)  # symmetric to round-off already; exactly symmetric for the band
+        (dLA, TA, cA), (dLB, TB, cB) = kinematics(qA[3:]), kinematics(qB[3:])
+        H = self._hessian((qA[3:], qB[3:], dLA, dLB, TA, TB, cA, cB), qA[:3], qB[:3], t, w)
+        H = 0.5 * (H + H.T)  # symmetric to round-off already; exactly symmetric for the band
+        if self.grounded:
+            H = H.at[:6, :].set(0.0).at[:, :6].set(0.0)
+        return H
+
+    @abc.abstractmethod
+    def _hessian(self, kin, uA, uB, t, w):
+        """(12,12) ``sum_i w_i d^2 Phi_i`` from ``kin = (theta_A, theta_B, Lambda_A - I,
+        Lambda_B - I, T_A, T_B, coefficients_A, coefficients_B)``."""
+
+    def _spherical_hessian(self, kin, w):
+        """θ_Aθ_A block of ``w . Phi_spherical = w . (u_B - u_A) - w . Lambda_A r0 + const``."""
+        thA, _, dLA, _, TA, _, cA, _ = kin
+        r0 = self.offset
+        return -_rotated_hessian(thA, cA, TA, r0 + dLA @ r0, w)
 
     # -- helpers shared by the final classes (not overridden) --
 
@@ -317,6 +366,9 @@ class Spherical(AbstractJoint):
         _, dLA, _, _, TAt, _ = self._kinematics(qA, qB, tangents=True)
         return self._finish(_spherical_jac(dLA, TAt, self.offset))
 
+    def _hessian(self, kin, uA, uB, t, w):
+        return _assemble_hessian(self._spherical_hessian(kin, w))
+
 
 class Hinge(AbstractJoint):
     """Revolute joint about an axis fixed in A, [P88]–[P90]. n_c = 5.
@@ -356,6 +408,10 @@ class Hinge(AbstractJoint):
         a0 = jnp.stack([self.a0, self.a0])
         return self._finish(jnp.concatenate([_spherical_jac(dLA, TAt, self.offset),
                                              _dot_jac(a0, self.b0, dLA, dLB, TAt, TBt)]))
+
+    def _hessian(self, kin, uA, uB, t, w):
+        AA, AB, BB = _dot_hessian(kin, jnp.stack([self.a0, self.a0]), self.b0, w[3:])
+        return _assemble_hessian(AA + self._spherical_hessian(kin, w[:3]), AB, BB)
 
 
 class Universal(AbstractJoint):
@@ -402,6 +458,10 @@ class Universal(AbstractJoint):
             _spherical_jac(dLA, TAt, self.offset),
             _dot_jac(self.a0[None], self.b0[None], dLA, dLB, TAt, TBt)]))
 
+    def _hessian(self, kin, uA, uB, t, w):
+        AA, AB, BB = _dot_hessian(kin, self.a0[None], self.b0[None], w[3:])
+        return _assemble_hessian(AA + self._spherical_hessian(kin, w[:3]), AB, BB)
+
 
 class Weld(AbstractJoint):
     """Weld / clamp: no relative motion. n_c = 6.
@@ -441,6 +501,10 @@ class Weld(AbstractJoint):
         return self._finish(jnp.concatenate([
             _spherical_jac(dLA, TAt, self.offset),
             _dot_jac(*_weld_pairs(self.frame), dLA, dLB, TAt, TBt)]))
+
+    def _hessian(self, kin, uA, uB, t, w):
+        AA, AB, BB = _dot_hessian(kin, *_weld_pairs(self.frame), w[3:])
+        return _assemble_hessian(AA + self._spherical_hessian(kin, w[:3]), AB, BB)
 
 
 class Prismatic(AbstractJoint):
@@ -483,6 +547,16 @@ class Prismatic(AbstractJoint):
         return self._finish(jnp.concatenate([
             _dot_jac(*_weld_pairs(self.frame), dLA, dLB, TAt, TBt),
             _slide_jac(uA, dLA, uB, self.offset, self.b0, TAt)]))
+
+    def _hessian(self, kin, uA, uB, t, w):
+        thA, _, dLA, _, TA, _, cA, _ = kin
+        AA, AB, BB = _dot_hessian(kin, *_weld_pairs(self.frame), w[:3])
+        # slide rows b_kA . d: beta = sum w_k b_kA, d = r0 + u_B - u_A
+        beta = w[3:] @ (self.b0 + self.b0 @ dLA.T)
+        d = self.offset + uB - uA
+        AA = AA + _rotated_hessian(thA, cA, TA, beta, d)
+        PB = TA @ skew(beta)  # d^2/(d theta_A d u_B) of beta . d
+        return _assemble_hessian(AA, AB, BB, -PB, PB)
 
 
 class DrivenHinge(AbstractJoint):
@@ -548,6 +622,14 @@ class DrivenHinge(AbstractJoint):
         return self._finish(jnp.concatenate([_spherical_jac(dLA, TAt, self.offset),
                                              _dot_jac(a0, self.b0, dLA, dLB, TAt, TBt),
                                              drive[None]]))
+
+    def _hessian(self, kin, uA, uB, t, w):
+        pa, pb = self._drive_pairs()
+        phi = self.angle(t)
+        drive_w = w[5] * jnp.stack([jnp.cos(phi), -jnp.sin(phi)])
+        AA, AB, BB = _dot_hessian(kin, jnp.concatenate([jnp.stack([self.a0, self.a0]), pa]),
+                                  jnp.concatenate([self.b0, pb]), jnp.concatenate([w[3:5], drive_w]))
+        return _assemble_hessian(AA + self._spherical_hessian(kin, w[:3]), AB, BB)
 
 
 # --------------------------------------------------------------------------------------------

@@ -601,20 +601,10 @@ class Model(eqx.Module):
         r = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(X_e, E_e, q_e, self.D)
         return self._scatter_elements(r)
 
-    def inertia_forces(self, q, v, a):
-        """(n, 6) generalized inertia forces (F30): beams and point masses."""
-        X_e, E_e, q_e = self._element_data(q)
-        c = self.connectivity.array
-        f = jax.vmap(lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_force(x, e, qq, vv, aa, m, J, self.lumped_mass))(
-            X_e, E_e, q_e, v[c].reshape(-1, 12), a[c].reshape(-1, 12), self.m, self.J)
-        f = self._scatter_elements(f)
-        for pm, node in zip(self.point_masses, self.point_mass_nodes):
-            f = f.at[node].add(pm.inertia_force(q[node], v[node], a[node]))
-        return f
-
     # -- the assembled system ---------------------------------------------------------------------
 
-    def system(self, z, t, k=1.0, p=1.0, *, ramp=True, inertia=None, stiffness=True, full=True, matrix=True):
+    def system(self, z, t, k=1.0, p=1.0, *, ramp=True, inertia=None, stiffness=True, full=True, matrix=True,
+               parts=False):
         """Residual and block-banded iteration matrix of the whole model (F26–F29, F30, F35).
 
         Args:
@@ -628,11 +618,14 @@ class Model(eqx.Module):
                 iteration matrix (iteration mass only, K_λ = 0).
             matrix: False: the residual alone (no tangent is computed; band is None), for the
                 iterations of a modified Newton solve and its convergence checks.
+            parts: also return the assembled external and inertia forces (n, 6) that enter r
+                (the inertia forces None without ``inertia``), for convergence measures that
+                would otherwise evaluate them again.
 
         Returns:
             r (n_blocks, 6): node rows f_ine + f_int − f_ext + Bᵀ(kλ + pΦ), joint rows kΦ (padded
             rows: λ itself); band (n_blocks, 2w+1, 6, 6) its iteration matrix (supports not yet
-            applied, see `apply_supports`), or None.
+            applied, see `apply_supports`), or None; with ``parts``, then f_ext and f_ine.
         """
         q, lam = self.split(z)
         X_e, E_e, q_e = self._element_data(q)
@@ -645,7 +638,9 @@ class Model(eqx.Module):
             band = _add_blocks(band, k_e.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
         else:
             r_e = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(X_e, E_e, q_e, self.D)
-        r = self._scatter_elements(r_e) - self.external_forces(q, t, ramp)
+        f_ext = self.external_forces(q, t, ramp)
+        r = self._scatter_elements(r_e) - f_ext
+        f_ine = None
         if stiffness and matrix:
             for load, node in self._configuration_loads():
                 K = -jax.jacfwd(lambda qn: self._configuration_load(load, qn, t, ramp))(q[node])
@@ -667,11 +662,11 @@ class Model(eqx.Module):
                     S = bp * jax.vmap(lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm))(
                         X_e, E_e, q_e, self.m, self.J)
                 band = _add_blocks(band, S.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
-            r = r + self._scatter_elements(f_e)
+            f_ine = self._scatter_elements(f_e)
             for pm, node in zip(self.point_masses, self.point_mass_nodes):
-                r = r.at[node].add(pm.inertia_force(q[node], v[node], a[node]))
-                if not matrix:
-                    continue
+                f_ine = f_ine.at[node].add(pm.inertia_force(q[node], v[node], a[node]))
+            r = r + f_ine
+            for pm, node in zip(self.point_masses, self.point_mass_nodes if matrix else ()):
                 if full:
                     Kq, Cv, Ma = pm.inertia_tangents(q[node], v[node], a[node])
                     Sp = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
@@ -702,6 +697,8 @@ class Model(eqx.Module):
             else:
                 blk_ids = np.array([[self.node_block.array[nb], jb]])
                 band = _add_blocks(band, blocks[1:, 1:][None], blk_ids, self.w)
+        if parts:
+            return self.merge(r, r_lam), band, f_ext, f_ine
         return self.merge(r, r_lam), band
 
     def _joint_terms(self, q, lam, t, k, p, full):

@@ -137,6 +137,24 @@ def test_energy_conserved_with_rho_inf_one(swing_runs):
     assert drift < 5e-3
 
 
+def test_initial_energies_are_those_of_the_model(double_pendulum_runs):
+    """`start` reports zero energies for the state at rest in the reference configuration: the
+    model's own energies of that state (jitted) are zero too, while the first stored step's are not."""
+    import jax
+
+    from beamjax.solvers.dynamic import _energies, start
+
+    model, runs = double_pendulum_runs
+    settings = DynamicSettings(t_end=1.0, dt=0.02, rho_inf=0.9, iteration_matrix="paper")
+    st, _, energies = start(model, settings)
+    own = jax.jit(_energies)(model, st.t, st.z, st.v)
+    assert all(float(e) == 0.0 for e in energies)
+    assert all(float(e) == 0.0 for e in own)  # exactly (the strains of q = 0 vanish exactly)
+    sol = runs[0.02][0]
+    assert sol.kinetic[0] == sol.strain[0] == sol.potential[0] == 0.0
+    assert sol.kinetic[1] > 1.0 and sol.potential[1] < -1.0
+
+
 def test_energy_decays_with_rho_inf_below_one(swing_runs):
     """Numerical dissipation: the energy averaged over each swing period decreases period after
     period (within a period the discrete energy oscillates at the 1e-5 level with the elastic

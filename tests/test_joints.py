@@ -206,9 +206,38 @@ def test_driven_hinge_follows_its_angle(grounded):
             assert (np.max(np.abs(c)) < 1e-14) == (dphi == 0.0)
 
 
+@pytest.mark.parametrize("kind,grounded", CASES)
+def test_closed_form_hessian_term_equals_autodiff(kind, grounded):
+    """hessian_term (closed form, per row kind) equals jax.hessian of w^T Phi, with a rigid arm,
+    at the reference, at small and at large rotations; grounded: zero node-A rows/columns."""
+    j = joint(kind, grounded)
+    states = [(np.zeros(6), np.zeros(6), 0.0), (random_state(1e-4), random_state(1e-4), 0.5)]
+    states += [(random_state(), random_state(), t) for t in RNG.uniform(0.0, 3.5, size=4)]
+    qA, qB, t = (np.stack(x) for x in zip(*states))
+    w = RNG.normal(size=(len(states), N_C[kind]))
+
+    @jax.jit
+    @jax.vmap
+    def both(a, b, s, ww):
+        a_used = jnp.zeros(6) if grounded else a
+        ref = jax.hessian(lambda q: ww @ j.constraint(q[:6], q[6:], s))(jnp.concatenate([a_used, b]))
+        if grounded:
+            ref = ref.at[:6, :].set(0.0).at[:, :6].set(0.0)
+        return j.hessian_term(a, b, s, ww), ref
+
+    H, ref = (np.asarray(x) for x in both(qA, qB, t, w))
+    for i in range(len(states)):
+        np.testing.assert_allclose(H[i], ref[i], rtol=0, atol=1e-13 * max(1.0, np.abs(ref[i]).max()))
+        np.testing.assert_allclose(H[i], H[i].T, rtol=0, atol=0)
+    if kind == "spherical" and grounded:  # Phi = u_B - const: linear
+        assert np.all(H == 0.0)
+    else:
+        assert np.abs(ref[2:]).max() > 0.1  # not a vacuous comparison
+
+
 def test_hessian_term_and_full_stiffness_match_finite_differences():
-    # hessian_term is generic (jacfwd of the closed-form B^T w): checked on the driven hinge, which
-    # has spherical, dot and drive rows, against jax.hessian of w^T Phi and central differences
+    # hessian_term (closed form): checked on the driven hinge, which has spherical, dot and drive
+    # rows, against jax.hessian of w^T Phi and central differences
     j = joint("driven_hinge")
     qA, qB, t = random_state(), random_state(), 1.7
     w = RNG.normal(size=6)

@@ -380,24 +380,24 @@ def _initial_state(model, settings: DynamicSettings):
     return st, k
 
 
-@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
-def _start(model, settings: DynamicSettings):
-    """``(state, k, (kinetic, strain, potential))`` at t = 0: one compiled program for the
-    initial state and its energies (a separate program for the energies cost ≈ 1 s to compile)."""
-    st, k = _initial_state(model, settings)
-    return st, k, _energies(model, st.t, st.z, st.v)
+_start = eqx.filter_jit(_initial_state, compiler_options=COMPILER_OPTIONS)
 
 
 def initial_state(model, settings: DynamicSettings):
     """The state at rest at t = 0 and the joints' scaling k (FORMULATION §7–8), compiled."""
-    st, k, _ = _start(model, settings)
-    return st, k
+    return _start(model, settings)
 
 
 def start(model, settings: DynamicSettings):
-    """``(state, k, energies)`` at t = 0, energies as numpy ``(kinetic, strain, potential)``."""
-    st, k, energies = _start(model, settings)
-    return st, k, tuple(np.asarray(e) for e in energies)
+    """``(state, k, energies)`` at t = 0, energies as numpy ``(kinetic, strain, potential)``.
+
+    The run starts at rest in the reference configuration (q = 0, v = 0), so all three energies
+    are zero there: no velocity, the strains (F20) vanish in the reference configuration, and the
+    load potential is −Σ f·u (tested against `Model` 's energies; computing them would add a
+    third of the initial program's compile time)."""
+    st, k = _start(model, settings)
+    zero = np.zeros((), np.asarray(st.t).dtype)
+    return st, k, (zero, zero.copy(), zero.copy())
 
 
 def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable] = None,

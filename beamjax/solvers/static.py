@@ -80,17 +80,17 @@ class StaticSolution(eqx.Module):
     message: str = eqx.field(static=True)
 
 
-def _reference_norm(model, r, z, t, ramp=True, inertia=None):
+def _reference_norm(model, r, f_ext, f_ine=None):
     """‖f_ext‖ + ‖reactions‖ (+ ‖f_ine‖) over the nodes, with an absolute floor (eps · max|𝔻|).
 
-    ``r`` (n_blocks, 6) is the unsupported residual, whose supported rows are the reactions."""
-    q, _ = model.split(z)
+    ``r`` (n_blocks, 6) is the unsupported residual, whose supported rows are the reactions;
+    ``f_ext``, ``f_ine`` (n, 6) the external and inertia forces assembled in it."""
     fixed = model.fixed
     r_nodes, _ = model.split(r)
-    ext = jnp.linalg.norm(jnp.where(fixed, 0.0, model.external_forces(q, t, ramp)))
+    ext = jnp.linalg.norm(jnp.where(fixed, 0.0, f_ext))
     reac = jnp.linalg.norm(jnp.where(fixed, r_nodes, 0.0))
-    ine = 0.0 if inertia is None else jnp.linalg.norm(model.inertia_forces(q, inertia[0], inertia[1]))
-    floor = jnp.finfo(q.dtype).eps * jnp.max(jnp.abs(model.D))
+    ine = 0.0 if f_ine is None else jnp.linalg.norm(f_ine)
+    floor = jnp.finfo(r.dtype).eps * jnp.max(jnp.abs(model.D))
     return jnp.maximum(ext + reac + ine, floor)
 
 
@@ -105,10 +105,11 @@ def constrained_system(model, z, t, k, p, target, length, *, ramp=True, inertia=
     measure only: the linear solves use r and band as they are (whose joint rows kΦ, kB are
     scaled like the node rows by k), so factors of an earlier iterate stay valid for a modified
     Newton step however ref changes."""
-    r, band = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full, matrix=matrix)
+    r, band, f_ext, f_ine = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full, matrix=matrix,
+                                         parts=True)
     # a measure and a row weighting, not part of the equations (the root does not depend on them):
     # no derivative (the norm of a zero reaction vector would give 0/0 in implicit derivatives)
-    ref = jax.lax.stop_gradient(_reference_norm(model, r, z, t, ramp, inertia))
+    ref = jax.lax.stop_gradient(_reference_norm(model, r, f_ext, f_ine))
     r, band = model.apply_supports(r, band, z, target)
     if model.n_joints:
         scale = jnp.where(jnp.asarray(model.block_is_joint), ref / (k * length), 1.0)
