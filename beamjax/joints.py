@@ -165,52 +165,71 @@ def _weld_pairs(E):
     return E[:, jnp.array([1, 2, 0])].T, E[:, jnp.array([2, 0, 1])].T
 
 
+def _mm(A, B):
+    """``A @ B`` for the joints' small operands (contraction <= 12) as a sum of broadcast products
+    over the contraction index: element-wise work that XLA fuses with its neighbours, where each
+    batched dot of a vmapped joint kernel is a kernel of its own (compile time, launch cost).
+    ``A`` (..., m, k) or (k,), ``B`` (..., k, n) or (k,)."""
+    if A.ndim == 1 and B.ndim == 1:
+        terms = [A[i] * B[i] for i in range(A.shape[0])]
+    elif B.ndim == 1:
+        terms = [A[..., :, i] * B[i] for i in range(A.shape[-1])]
+    elif A.ndim == 1:
+        terms = [A[i] * B[..., i, :] for i in range(A.shape[0])]
+    else:
+        terms = [A[..., :, i, None] * B[..., None, i, :] for i in range(A.shape[-1])]
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # row kernels (pure functions of the node kinematics)
 
 
 def _spherical_phi(uA, dLA, uB, r0):
     """(3,) ``u_B - u_A - (Lambda_A - I) r0``."""
-    return uB - uA - dLA @ r0
+    return uB - uA - _mm(dLA, r0)
 
 
 def _spherical_jac(dLA, TAt, r0):
     """(3,12) ``[-I, skew(Lambda_A r0) T_A^T, I, 0]``."""
     eye, zero = jnp.eye(3), jnp.zeros((3, 3))
-    return jnp.concatenate([-eye, skew(r0 + dLA @ r0) @ TAt, eye, zero], axis=1)
+    return jnp.concatenate([-eye, _mm(skew(r0 + _mm(dLA, r0)), TAt), eye, zero], axis=1)
 
 
 def _dot_phi(a0, b0, dLA, dLB):
     """(m,) ``a_i . b_i - a0_i . b0_i``; ``a0, b0`` (m,3) fixed in A and B, without cancellation."""
-    da, db = a0 @ dLA.T, b0 @ dLB.T
+    da, db = _mm(a0, dLA.T), _mm(b0, dLB.T)
     return jnp.sum(a0 * db + da * b0 + da * db, axis=-1)
 
 
 def _dot_jac(a0, b0, dLA, dLB, TAt, TBt):
     """(m,12) rows ``[0, (a x b)^T T_A^T, 0, (b x a)^T T_B^T]`` of the dot rows."""
-    c = jnp.cross(a0 + a0 @ dLA.T, b0 + b0 @ dLB.T)
+    c = jnp.cross(a0 + _mm(a0, dLA.T), b0 + _mm(b0, dLB.T))
     zero = jnp.zeros_like(c)
-    return jnp.concatenate([zero, c @ TAt, zero, -c @ TBt], axis=1)
+    return jnp.concatenate([zero, _mm(c, TAt), zero, -_mm(c, TBt)], axis=1)
 
 
 def _slide_phi(uA, dLA, uB, r0, b0):
     """(2,) ``d . b_kA - d0 . b0_k = (u_B - u_A) . b_kA + d0 . (Lambda_A - I) b0_k``."""
-    bA = b0 + b0 @ dLA.T
-    return bA @ (uB - uA) + b0 @ (dLA.T @ r0)
+    bA = b0 + _mm(b0, dLA.T)
+    return _mm(bA, uB - uA) + _mm(b0, _mm(dLA.T, r0))
 
 
 def _slide_jac(uA, dLA, uB, r0, b0, TAt):
     """(2,12) rows ``[-b_kA^T, (b_kA x d)^T T_A^T, b_kA^T, 0]``, ``d = x_B - x_A``."""
-    bA = b0 + b0 @ dLA.T
+    bA = b0 + _mm(b0, dLA.T)
     d = r0 + uB - uA
-    return jnp.concatenate([-bA, jnp.cross(bA, d) @ TAt, bA, jnp.zeros_like(bA)], axis=1)
+    return jnp.concatenate([-bA, _mm(jnp.cross(bA, d), TAt), bA, jnp.zeros_like(bA)], axis=1)
 
 
 def _rotated_hessian(theta, coeffs, T, a, y):
     """(3,3) ``d^2 (y . Lambda(theta) v)/d theta^2`` at ``a = Lambda v``, ``y`` fixed:
     ``Xi(theta; a x y) + T skew(y) skew(a) T^T`` (from ``d a = -skew(a) T^T d theta``, F17, F18)."""
     eye = jnp.eye(3, dtype=a.dtype)
-    return tangent_derivative(theta, jnp.cross(a, y), coeffs) + T @ (jnp.outer(a, y) - (a @ y) * eye) @ T.T
+    return tangent_derivative(theta, jnp.cross(a, y), coeffs) + _mm(_mm(T, jnp.outer(a, y) - _mm(a, y) * eye), T.T)
 
 
 def _dot_hessian(kin, a0, b0, w):
@@ -219,12 +238,12 @@ def _dot_hessian(kin, a0, b0, w):
     ``S = sum w_i (a_i b_i^T - (a_i . b_i) I)`` (= ``sum w_i skew(b_i) skew(a_i)``),
     ``AA = Xi_A(c) + T_A S T_A^T``, ``BB = Xi_B(-c) + T_B S^T T_B^T``, ``AB = -T_A S^T T_B^T``."""
     thA, thB, dLA, dLB, TA, TB, cA, cB = kin
-    a, b = a0 + a0 @ dLA.T, b0 + b0 @ dLB.T
+    a, b = a0 + _mm(a0, dLA.T), b0 + _mm(b0, dLB.T)
     c = jnp.sum(w[:, None] * jnp.cross(a, b), axis=0)
-    S = jnp.einsum("i,ij,ik->jk", w, a, b) - jnp.sum(w * jnp.sum(a * b, axis=1)) * jnp.eye(3, dtype=a.dtype)
-    AA = tangent_derivative(thA, c, cA) + TA @ S @ TA.T
-    BB = tangent_derivative(thB, -c, cB) + TB @ S.T @ TB.T
-    return AA, -TA @ S.T @ TB.T, BB
+    S = _mm((w[:, None] * a).T, b) - jnp.sum(w * jnp.sum(a * b, axis=1)) * jnp.eye(3, dtype=a.dtype)
+    AA = tangent_derivative(thA, c, cA) + _mm(_mm(TA, S), TA.T)
+    BB = tangent_derivative(thB, -c, cB) + _mm(_mm(TB, S.T), TB.T)
+    return AA, -_mm(_mm(TA, S.T), TB.T), BB
 
 
 def _assemble_hessian(AA, AB=None, BB=None, PA=None, PB=None):
@@ -307,7 +326,7 @@ class AbstractJoint(eqx.Module):
         """θ_Aθ_A block of ``w . Phi_spherical = w . (u_B - u_A) - w . Lambda_A r0 + const``."""
         thA, _, dLA, _, TA, _, cA, _ = kin
         r0 = self.offset
-        return -_rotated_hessian(thA, cA, TA, r0 + dLA @ r0, w)
+        return -_rotated_hessian(thA, cA, TA, r0 + _mm(dLA, r0), w)
 
     # -- helpers shared by the final classes (not overridden) --
 
@@ -552,10 +571,10 @@ class Prismatic(AbstractJoint):
         thA, _, dLA, _, TA, _, cA, _ = kin
         AA, AB, BB = _dot_hessian(kin, *_weld_pairs(self.frame), w[:3])
         # slide rows b_kA . d: beta = sum w_k b_kA, d = r0 + u_B - u_A
-        beta = w[3:] @ (self.b0 + self.b0 @ dLA.T)
+        beta = _mm(w[3:], self.b0 + _mm(self.b0, dLA.T))
         d = self.offset + uB - uA
         AA = AA + _rotated_hessian(thA, cA, TA, beta, d)
-        PB = TA @ skew(beta)  # d^2/(d theta_A d u_B) of beta . d
+        PB = _mm(TA, skew(beta))  # d^2/(d theta_A d u_B) of beta . d
         return _assemble_hessian(AA, AB, BB, -PB, PB)
 
 
@@ -721,10 +740,10 @@ def augmented_lagrangian_terms(joint, qA, qB, t, lam, k, p, full=False):
     phi = joint.constraint(qA, qB, t)
     B = joint.jacobian(qA, qB, t)
     w = k * lam + p * phi
-    stiffness = p * (B.T @ B)
+    stiffness = p * _mm(B.T, B)
     if full:
         stiffness = stiffness + joint.hessian_term(qA, qB, t, w)
-    return B.T @ w, stiffness, k * phi, B
+    return _mm(B.T, w), stiffness, k * phi, B
 
 
 def scaling(K_diag_mean_translational, m_node_mean=None, beta_prime=None):
