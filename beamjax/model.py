@@ -614,7 +614,7 @@ class Model(eqx.Module):
             inertia: None (statics) or ``(v, a, beta_p, gamma_p)``: nodal velocities and
                 accelerations (n, 6) and the generalized-α coefficients β', γ' of (F35).
             stiffness: include K_t (False: the mass matrix alone, for initial accelerations).
-            full: full inertia tangents (jacfwd of F30) and K_λ of the joints, or the paper's
+            full: full inertia tangents (closed form, of F30) and K_λ of the joints, or the paper's
                 iteration matrix (iteration mass only, K_λ = 0).
             matrix: False: the residual alone (no tangent is computed; band is None), for the
                 iterations of a modified Newton solve and its convergence checks.

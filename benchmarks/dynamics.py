@@ -115,7 +115,7 @@ def summarize(rows):
         # a step costs (iterations per step) x (cost of one iteration); both are reported
         summary[f"loglog_slope_N>=64_{name}"] = {key: loglog_slope(rows, (kind, newton), key)
                                                  for key in ("step_wall_s", "iteration_wall_s")}
-        if (64, kind, newton) in by and n_max > 64:
+        if (64, kind, newton) in by and (n_max, kind, newton) in by and n_max > 64:
             summary[f"ratio_{n_max}_over_64_{name}"] = {
                 key: by[n_max, kind, newton][key] / by[64, kind, newton][key]
                 for key in ("step_wall_s", "iteration_wall_s", "iterations_per_step")}
@@ -126,13 +126,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-n", type=int, default=512)
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the rows of the results file and measure only the missing ones")
     args = ap.parse_args()
-    rows = []
+    rows = json.loads(OUT.read_text())["rows"] if args.resume and OUT.exists() else []
+    done = {(r["n_elements_per_link"], r["iteration_matrix"], r["newton"]) for r in rows}
     print(f"bi-pendulum, dt = {DT} s, {args.steps} steps; times per step are wall (cpu) of a compiled run")
     print(f"{'N/link':>6s} {'matrix':>6s} {'newton':>8s} {'compile s':>10s} {'step ms':>16s} {'s / sim s':>10s} "
           f"{'it/step':>8s} {'fact/step':>9s} {'ms / it':>8s}")
     for n in [n for n in SIZES if n <= args.max_n]:
         for kind, newton in VARIANTS:
+            if (n, kind, newton) in done:
+                continue
             r = measure(n, kind, newton, args.steps)
             rows.append(r)
             print(f"{n:6d} {kind:>6s} {newton:>8s} {r['compile_wall_s']:10.2f} {r['step_wall_s'] * 1e3:8.3f} "

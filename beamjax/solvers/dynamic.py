@@ -14,7 +14,7 @@ applied to the index-3 system [P85]–[P86] with augmented-Lagrangian joints:
 Newton works on z = [q₊, λ₊] (`beamjax.model.Model.merge`); v₊, a₊ and q̈₊ are functions of q₊,
 so the iteration matrix is (F35) S_t = β'M + γ'C_t + K_t with β' = (1 − α_m)/(βh²(1 − α_f)) and
 γ' = γ/(βh), plus the joint blocks [[pBᵀB + K_λ, kBᵀ], [kB, 0]]. By default M, C_t, K_t are the
-full tangents (``jacfwd`` of the inertia forces, K_λ of the joints); ``iteration_matrix="paper"``
+full tangents (closed-form inertia tangents, K_λ of the joints); ``iteration_matrix="paper"``
 uses the paper's iteration mass TᵀJT and drops C_t, the inertia part of K_t and K_λ.
 
 Scaling of the augmented Lagrangian (FORMULATION §8): k = p = s, with s = β' m̄ + k̄ computed once
