@@ -57,6 +57,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._small import mm as _mm
 from .rotation import kinematics, skew, tangent_derivative
 
 __all__ = [
@@ -163,25 +164,6 @@ def _perpendicular_pair(a):
 def _weld_pairs(E):
     """Vectors (fixed in A, fixed in B) of the weld rows ``e2.e3, e3.e1, e1.e2`` of frame ``E``."""
     return E[:, jnp.array([1, 2, 0])].T, E[:, jnp.array([2, 0, 1])].T
-
-
-def _mm(A, B):
-    """``A @ B`` for the joints' small operands (contraction <= 12) as a sum of broadcast products
-    over the contraction index: element-wise work that XLA fuses with its neighbours, where each
-    batched dot of a vmapped joint kernel is a kernel of its own (compile time, launch cost).
-    ``A`` (..., m, k) or (k,), ``B`` (..., k, n) or (k,)."""
-    if A.ndim == 1 and B.ndim == 1:
-        terms = [A[i] * B[i] for i in range(A.shape[0])]
-    elif B.ndim == 1:
-        terms = [A[..., :, i] * B[i] for i in range(A.shape[-1])]
-    elif A.ndim == 1:
-        terms = [A[i] * B[..., i, :] for i in range(A.shape[0])]
-    else:
-        terms = [A[..., :, i, None] * B[..., None, i, :] for i in range(A.shape[-1])]
-    out = terms[0]
-    for t in terms[1:]:
-        out = out + t
-    return out
 
 
 # --------------------------------------------------------------------------------------------
