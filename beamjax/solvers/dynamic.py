@@ -393,8 +393,8 @@ def start(model, settings: DynamicSettings):
 
     The run starts at rest in the reference configuration (q = 0, v = 0), so all three energies
     are zero there: no velocity, the strains (F20) vanish in the reference configuration, and the
-    load potential is −Σ f·u (tested against `Model` 's energies; computing them would add a
-    third of the initial program's compile time)."""
+    load potential is −Σ f·u (tested against the model's own energies of that state, which are
+    exactly zero; evaluating them was about a fifth of the initial program's kernels)."""
     st, k = _start(model, settings)
     zero = np.zeros((), np.asarray(st.t).dtype)
     return st, k, (zero, zero.copy(), zero.copy())
