@@ -665,14 +665,15 @@ class Model(eqx.Module):
             f_ine = self._scatter_elements(f_e)
             for pm, node in zip(self.point_masses, self.point_mass_nodes):
                 f_ine = f_ine.at[node].add(pm.inertia_force(q[node], v[node], a[node]))
-            r = r + f_ine
-            for pm, node in zip(self.point_masses, self.point_mass_nodes if matrix else ()):
+                if not matrix:
+                    continue
                 if full:
                     Kq, Cv, Ma = pm.inertia_tangents(q[node], v[node], a[node])
                     Sp = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
                 else:
                     Sp = bp * pm.iteration_mass(q[node])
                 band = band.at[self.node_block.array[node], self.w].add(Sp)
+            r = r + f_ine
         r_lam = jnp.zeros((self.n_joints, 6), q.dtype)
         terms = self._joint_terms(q, lam, t, k, p, full and matrix)
         for j, (joint, (na, nb)) in enumerate(zip(self.joints, self.joint_nodes)):

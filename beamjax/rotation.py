@@ -97,6 +97,25 @@ _SERIES2 = np.array(
 )
 
 
+def _branch_arguments(t2):
+    """``(small, series argument, closed-form argument)`` of the double-``where`` pattern: the
+    series sees a bounded argument, the closed forms one away from 0."""
+    small = t2 < SERIES_T2
+    return small, jnp.where(small, t2, 0.0), jnp.where(small, SERIES_T2, t2)
+
+
+def _horner(table, x):
+    """The series with coefficient rows ``table`` (SERIES_TERMS, m) at ``x``, on a trailing axis of
+    m: Horner with the rows as literals (two element-wise operations per term, fused by XLA),
+    in the dtype of ``x`` (float32 inputs keep float32 coefficients)."""
+    rows = table.astype(x.dtype)
+    xb = jnp.broadcast_to(x[..., None], x.shape + (rows.shape[1],))
+    acc = jnp.broadcast_to(jnp.asarray(rows[-1]), xb.shape)
+    for k in range(SERIES_TERMS - 2, -1, -1):
+        acc = acc * xb + rows[k]
+    return acc
+
+
 def coefficients(t2):
     """Rotation coefficients ``(c1, c2, c3, c4, c2', c3')`` of FORMULATION §4 at ``t2 = |theta|^2``.
 
@@ -110,9 +129,7 @@ def coefficients(t2):
         double-``where`` pattern: derivatives of every order are finite at ``t2 = 0``.
     """
     t2 = _float(t2)
-    small = t2 < SERIES_T2
-    ts2 = jnp.where(small, t2, 0.0)  # series argument, bounded
-    tc2 = jnp.where(small, SERIES_T2, t2)  # closed-form argument, away from 0
+    small, ts2, tc2 = _branch_arguments(t2)
     tc = jnp.sqrt(tc2)
     s, co, sh = jnp.sin(tc), jnp.cos(tc), jnp.sin(0.5 * tc)
     one_minus_cos = 2.0 * sh * sh
@@ -127,11 +144,7 @@ def coefficients(t2):
     # literals (two element-wise operations per term, which XLA fuses with their neighbours; a
     # contraction over a table of powers halved the operations but split the element kernels
     # and cost ~40 % of a time step)
-    rows = _SERIES.astype(ts2.dtype)  # float32 inputs keep float32 coefficients
-    x = jnp.broadcast_to(ts2[..., None], ts2.shape + (5,))
-    acc = jnp.broadcast_to(jnp.asarray(rows[-1]), x.shape)
-    for k in range(SERIES_TERMS - 2, -1, -1):
-        acc = acc * x + rows[k]
+    acc = _horner(_SERIES, ts2)
     c1, c2, c3, dc2, dc3 = (c[..., 0] for c in jnp.split(jnp.where(small[..., None], acc,
                                                                       jnp.stack(closed, axis=-1)), 5, axis=-1))
     c4 = -dc2 / c2
@@ -286,14 +299,8 @@ def second_coefficients(t2, coeffs=None):
     """
     t2 = _float(t2)
     _, c2, c3, _, dc2, dc3 = coefficients(t2) if coeffs is None else coeffs
-    small = t2 < SERIES_T2
-    ts2 = jnp.where(small, t2, 0.0)
-    tc2 = jnp.where(small, SERIES_T2, t2)
-    rows = _SERIES2.astype(ts2.dtype)
-    x = jnp.broadcast_to(ts2[..., None], ts2.shape + (2,))
-    acc = jnp.broadcast_to(jnp.asarray(rows[-1]), x.shape)
-    for k in range(SERIES_TERMS - 2, -1, -1):
-        acc = acc * x + rows[k]
+    small, ts2, tc2 = _branch_arguments(t2)
+    acc = _horner(_SERIES2, ts2)
     closed2 = (0.5 * (c3 - c2) - 4.0 * dc2) / (2.0 * tc2)
     closed3 = (dc2 - 5.0 * dc3) / (2.0 * tc2)
     return jnp.where(small, acc[..., 0], closed2), jnp.where(small, acc[..., 1], closed3)
