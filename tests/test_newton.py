@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from beamjax import linalg
-from beamjax.solvers.newton import MAX_ITERATIONS, ROUNDOFF, SUCCESS, newton_solve
+from beamjax.solvers.newton import FLOOR_MARGIN, MAX_ITERATIONS, ROUNDOFF, SUCCESS, newton_solve
 
 N_BLOCKS, B, W = 8, 6, 1
 
@@ -39,9 +39,23 @@ def _problem(c=0.5, load=1.0, seed=0):
     return fn, r_of, f
 
 
-def _solve(fn, q0, **kw):
-    return jax.jit(lambda q: newton_solve(fn, q, bandwidth=W, tolerance=1e-12, max_iterations=30,
+def _solve(fn, q0, tolerance=1e-12, **kw):
+    return jax.jit(lambda q: newton_solve(fn, q, bandwidth=W, tolerance=tolerance, max_iterations=30,
                                           line_search=0, **kw))(q0)
+
+
+def _noisy(fn, level):
+    """``fn`` with a round-off-like floor: a deterministic pseudo-random function of the bits of q
+    of relative size ``level`` added to the residual (no iterate can take it below that)."""
+
+    def noisy(q, matrix):
+        r, band, ref, scale = fn(q, matrix)
+        bits = jax.lax.bitcast_convert_type(q, jnp.uint64)
+        bits = (bits ^ (bits >> 29)) * jnp.uint64(0xBF58476D1CE4E5B9)  # a hash of the iterate's bits
+        u = ((bits >> 11) & jnp.uint64(0xFFFFF)).astype(q.dtype) / 2.0**19 - 1.0  # in [-1, 1)
+        return r + level * ref / np.sqrt(q.size) * u, band, ref, scale
+
+    return noisy
 
 
 def test_full_and_modified_find_the_same_root():
@@ -90,6 +104,32 @@ def test_modified_refactors_when_kept_factors_are_bad():
     # not factored: the kept factors are not used at all
     res2 = _solve(fn, q0, method="modified", factors=bad, factored=False)
     assert int(res2.status) <= ROUNDOFF and int(res2.factorizations) >= 1
+
+
+@pytest.mark.parametrize("method", ["full", "modified"])
+def test_a_proven_round_off_floor_is_handed_on(method):
+    """A residual with a floor above the tolerance: the first solve proves the floor (a stall at
+    round-off) and reports it; a solve of a nearby problem that is handed that floor stops at it
+    (status ROUNDOFF) with fewer iterations than one that must prove it again, and as close to the
+    exact root."""
+    level = 1e-13
+    fn, r_of, f = _problem()
+    first = _solve(_noisy(fn, level), jnp.zeros((N_BLOCKS, B)), tolerance=1e-16, method=method)
+    measured_floor = level * float(jnp.linalg.norm(f))  # ‖noise‖ ≈ level ‖f‖ / √3 < this
+    assert int(first.status) == ROUNDOFF
+    assert 0.05 * measured_floor <= float(first.floor) <= measured_floor
+    fn2, r_of2, f2 = _problem(load=1.01)
+    exact = _solve(fn2, first.q)  # noise-free root
+    again = _solve(_noisy(fn2, level), first.q, tolerance=1e-16, method=method)
+    handed = _solve(_noisy(fn2, level), first.q, tolerance=1e-16, method=method, floor=first.floor)
+    assert int(again.status) == int(handed.status) == ROUNDOFF
+    assert int(handed.iterations) < int(again.iterations)
+    assert float(handed.floor) == float(first.floor)  # not proven again
+    assert float(handed.residual) * float(jnp.linalg.norm(f2)) <= FLOOR_MARGIN * float(first.floor)
+    err = [float(jnp.abs(r.q - exact.q).max() / jnp.abs(exact.q).max()) for r in (again, handed)]
+    assert err[1] <= 1e-12 and err[1] <= 10 * err[0] + 1e-14
+    print(f"\n{method}: floor {float(first.floor):.2e} (noise {measured_floor:.2e}); iterations to the floor "
+          f"{int(again.iterations)} proving it, {int(handed.iterations)} handed it; root errors {err}")
 
 
 def test_failure_is_reported():

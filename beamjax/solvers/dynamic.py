@@ -203,13 +203,14 @@ def _rates_of(model, st, h, coefs, q):
     return v, acc, a_new
 
 
-def _step(model, st, h, coefs, k, settings, reuse=None):
+def _step(model, st, h, coefs, k, settings, reuse=None, floor=None):
     """One generalized-α step of size h from ``st``. Returns (state, NewtonResult).
 
     Newton runs on stop-gradient inputs with the chosen iteration matrix; the converged state is
     then differentiated implicitly (`implicit_root`, with the full tangent) with respect to the
     model, the previous state, h, ρ∞ and k. ``reuse``: ``(factors, factored)`` of an earlier
-    iteration matrix for ``newton = "modified"`` (None: none)."""
+    iteration matrix for ``newton = "modified"`` (None: none); ``floor``: the round-off floor
+    of the residual proven by an earlier step (`newton_solve`; None: none)."""
     args = (model, st, h, coefs, k)
     args_c = stop_gradient(args)
     model_c, st_c, h_c, coefs_c, _ = args_c
@@ -225,7 +226,8 @@ def _step(model, st, h, coefs, k, settings, reuse=None):
     res = newton_solve(lambda zz, matrix: _step_system(zz, args_c, full, target, length, matrix), z0,
                        bandwidth=model_c.w, tolerance=settings.tolerance, max_iterations=settings.max_iterations,
                        line_search=settings.line_search, state_scale=length, method=settings.newton,
-                       refactor_after=settings.refactor_after, factors=factors, factored=factored)
+                       refactor_after=settings.refactor_after, factors=factors, factored=factored,
+                       floor=floor)
     z = implicit_root(_step_system, res.q, args)
     q, lam = model.split(z)
     v, acc, a_new = _rates_of(model, st, h, coefs, q)
@@ -237,73 +239,81 @@ def _step(model, st, h, coefs, k, settings, reuse=None):
     return DynamicState(t=st.t + h, z=model.merge(q, lam), v=v, acc=acc, a=a_new), res
 
 
-def _advance(model, st, h_nominal, coefs, k, settings, active=True, reuse=None):
+def _advance(model, st, h_nominal, coefs, k, settings, active=True, memory=None):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
     ``active`` (bool, may be traced) False: nothing is computed (the state comes back unchanged,
     ok False); the cut loop then runs no pass, so no ``lax.cond`` wraps the step (a step inside a
     conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum); the differentiable single step
     has no loop and is skipped by a cond.
-    ``reuse``: ``(factors, factored, h)`` of the last factored iteration matrix and the step size
-    it was built for (``newton = "modified"``; None otherwise). Factors are reused only for a step
-    of the same size (β' ∝ 1/h² would make them wrong), and dropped after a failed solve.
-    Returns (state, iterations, factorizations, residual, ok, reuse). With ``settings.differentiable`` (traced
+    ``memory`` (`_memory`): what one step hands to the next — the round-off floor of the residual
+    proven so far (`newton_solve`: later steps stop at it instead of proving it again) and, for
+    ``newton = "modified"``, ``(factors, factored, h)`` of the last factored iteration matrix and
+    the step size it was built for. Factors are reused only for a step of the same size (β' ∝
+    1/h² would make them wrong), and dropped after a failed solve.
+    Returns (state, iterations, factorizations, residual, ok, memory). With ``settings.differentiable`` (traced
     solves, `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut
     sub-steps (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path
     that a well-chosen dt never takes; a failed step ends the run, with ``valid`` False from there
     on. Otherwise the cuts run in a ``lax.while_loop``."""
     t_goal = jax.lax.stop_gradient(st.t + h_nominal)
     tiny = 1e-9 * jax.lax.stop_gradient(h_nominal)
+    if memory is None:
+        memory = _memory(model, settings, st.t.dtype)
 
-    def attempt(s, h, reuse):
+    def attempt(s, h, memory):
+        floor, reuse = memory
         if reuse is None:
-            new, r = _step(model, s, h, coefs, k, settings)
-            return new, r, None
+            new, r = _step(model, s, h, coefs, k, settings, floor=floor)
+            return new, r, (r.floor, None)
         F, factored, h_f = reuse
         same = jnp.abs(h - h_f) <= 1e-6 * h
-        new, r = _step(model, s, h, coefs, k, settings, (F, factored & same))
+        new, r = _step(model, s, h, coefs, k, settings, (F, factored & same), floor)
         good = r.status <= ROUNDOFF
-        return new, r, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f))
+        return new, r, (r.floor, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f)))
 
     def cond(c):
-        s, h_try, cuts, its, nf, res, ok, reuse = c
+        s, h_try, cuts, its, nf, res, ok, memory = c
         return ok & (jax.lax.stop_gradient(s.t) < t_goal - tiny)
 
     def body(c):
-        s, h_try, cuts, its, nf, res, ok, reuse = c
+        s, h_try, cuts, its, nf, res, ok, memory = c
         h = jnp.minimum(h_try, t_goal - s.t)
-        new, r, reuse = attempt(s, h, reuse)
+        new, r, memory = attempt(s, h, memory)
         good = r.status <= ROUNDOFF
         s = jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, s)
         cuts = cuts + jnp.where(good, 0, 1)
         ok = cuts <= settings.max_cuts
         return (s, jnp.where(good, h_try, 0.5 * h_try), cuts, its + r.iterations, nf + r.factorizations,
-                jnp.where(good, r.residual, res), ok, reuse)
+                jnp.where(good, r.residual, res), ok, memory)
 
     if settings.differentiable:  # one step, no cuts: a failure ends the run (see docstring)
         def one_step():
-            new, r, reuse_new = attempt(st, jnp.asarray(h_nominal, st.t.dtype), reuse)
+            new, r, memory_new = attempt(st, jnp.asarray(h_nominal, st.t.dtype), memory)
             good = r.status <= ROUNDOFF
             return (jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations,
-                    r.factorizations, r.residual, good, reuse_new)
+                    r.factorizations, r.residual, good, memory_new)
 
         if active is True:
             return one_step()
         return jax.lax.cond(active, one_step,
                             lambda: (st, jnp.int32(0), jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False),
-                                     reuse))
+                                     memory))
     init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.int32(0),
-            jnp.asarray(0.0, st.t.dtype), jnp.asarray(active), reuse)
+            jnp.asarray(0.0, st.t.dtype), jnp.asarray(active), memory)
     out = jax.lax.while_loop(cond, body, init)
-    s, _, _, its, nf, res, ok, reuse = out
-    return s, its, nf, res, ok, reuse
+    s, _, _, its, nf, res, ok, memory = out
+    return s, its, nf, res, ok, memory
 
 
-def _no_factors(model, settings, dtype):
-    """The reuse carry of `_advance` before any factorization (None for ``newton = "full"``)."""
+def _memory(model, settings, dtype):
+    """The memory of `_advance` before the first step: no floor proven, no factors (None for
+    ``newton = "full"``)."""
+    floor = jnp.zeros((), dtype)
     if settings.newton != "modified":
-        return None
-    return (_linalg.empty_factors(model.n_blocks, model.w, 6, dtype), jnp.zeros((), bool), jnp.zeros((), dtype))
+        return floor, None
+    return floor, (_linalg.empty_factors(model.n_blocks, model.w, 6, dtype), jnp.zeros((), bool),
+                   jnp.zeros((), dtype))
 
 
 def _energies(model, t, z, v):
@@ -323,26 +333,27 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
     h = jnp.asarray(settings.dt, st.t.dtype)
 
     def one_output(carry, i):
-        st, ok, reuse = carry
+        st, ok, memory = carry
         active = ok & (i < n_remaining)
 
         def inner(_, c):
-            s, ok, its, nf, res, reuse = c
-            s2, it2, nf2, res2, ok2, reuse = _advance(model, s, h, coefs, k, settings, ok, reuse)
-            return s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res), reuse
+            s, ok, its, nf, res, memory = c
+            s2, it2, nf2, res2, ok2, memory = _advance(model, s, h, coefs, k, settings, ok, memory)
+            return s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res), memory
 
-        c0 = (st, active, jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype), reuse)
-        st2, ok2, its, nf, res, reuse = (inner(0, c0) if settings.every == 1
-                                         else jax.lax.fori_loop(0, settings.every, inner, c0))
+        c0 = (st, active, jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype), memory)
+        st2, ok2, its, nf, res, memory = (inner(0, c0) if settings.every == 1
+                                          else jax.lax.fori_loop(0, settings.every, inner, c0))
         out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "factorizations": nf, "residual": res,
                "valid": ok2}
         failed = active & ~ok2
-        return (st2, ok & ~failed, reuse), out
+        return (st2, ok & ~failed, memory), out
 
-    # the factored iteration matrix of newton = "modified" lives within a chunk (one more
-    # factorization per chunk, not an input of the compiled program)
-    reuse = _no_factors(model, settings, st.t.dtype)
-    (st, ok, _), outs = jax.lax.scan(one_output, (st, ok, reuse), jnp.arange(settings.chunk))
+    # the memory of the steps (the proven round-off floor, the factored iteration matrix of
+    # newton = "modified") lives within a chunk: one more factorization and one more proof of the
+    # floor per chunk, not an input of the compiled program (and a floor never older than a chunk)
+    (st, ok, _), outs = jax.lax.scan(one_output, (st, ok, _memory(model, settings, st.t.dtype)),
+                                     jnp.arange(settings.chunk))
     # energies of the stored states after the time loop, vectorized over the chunk (inside the
     # loop, the strain energy made each step ≈ 0.5 ms slower on XLA:CPU, 2 x 16 bi-pendulum)
     kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, t, z, v))(outs["t"], outs["z"], outs["v"])

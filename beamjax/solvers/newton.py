@@ -12,6 +12,10 @@ Convergence (SCENES.md, [analysis]): the relative residual ‖r‖ / ref ≤ ``t
 is supplied by the caller (‖f_ext‖ + ‖reactions‖ (+ ‖inertia‖)). A step whose residual stalls at the
 floating-point floor above ``tolerance`` — the increment is at round-off size relative to the state
 and no longer shrinks — is accepted with status ``ROUNDOFF`` (the achieved residual is reported).
+The floor so proven may be passed to the next solve of a sequence (``floor``: the time steps of a
+transient, whose floor changes slowly): that solve accepts, with status ``ROUNDOFF``, an iterate
+whose residual is within ``FLOOR_MARGIN`` times that floor, instead of proving it again with
+iterations that cannot lower the residual any more.
 """
 
 from __future__ import annotations
@@ -44,6 +48,9 @@ _STALL_ACCEPT = 1e-5
 # factor asks for a new factorization (kept factors contract the residual by ~1e-2 per iteration
 # in smooth motion; a rate this poor means the iteration matrix has changed too much).
 _SLOW_CONTRACTION = 0.25
+# A residual within this factor of the floor proven by an earlier solve is at the floor (the
+# stalled residual fluctuates by ~ ±20 % from one iteration and one step to the next).
+FLOOR_MARGIN = 2.0
 
 
 NEWTON_METHODS = ("full", "modified")
@@ -62,6 +69,8 @@ class NewtonResult(eqx.Module):
             matrix factored, for the caller's next solve (``"full"``: None, not kept).
         factored: () bool, ``factors`` hold a factorization (always False for ``"full"``).
         factorizations: int32, iteration matrices evaluated and factored in this solve.
+        floor: the round-off floor of the measured residual ‖r · scale‖ (absolute): the one this
+            solve proved (a stall at round-off), else the ``floor`` it was given.
     """
 
     q: jax.Array
@@ -72,6 +81,7 @@ class NewtonResult(eqx.Module):
     factors: _linalg.BandFactors
     factored: jax.Array
     factorizations: jax.Array
+    floor: jax.Array
 
     @property
     def converged(self):
@@ -91,6 +101,7 @@ def newton_solve(
     refactor_after: int = 3,
     factors: Optional[_linalg.BandFactors] = None,
     factored=False,
+    floor=None,
 ) -> NewtonResult:
     """Solve r(q) = 0 by Newton–Raphson (full or modified) with backtracking.
 
@@ -134,6 +145,10 @@ def newton_solve(
         factors: factors of an earlier iteration matrix of the same shape, reused by
             ``"modified"`` while ``factored`` is true (ignored by ``"full"``).
         factored: bool (may be traced): ``factors`` hold a factorization.
+        floor: round-off floor of the measured residual ‖r · scale‖ proven by an earlier solve
+            of the same model (`NewtonResult.floor`; None or 0: none): an accepted iterate whose
+            residual is at most ``FLOOR_MARGIN`` times this (and at most ``_STALL_ACCEPT``
+            relative) ends the solve with status ``ROUNDOFF``.
 
     Returns:
         `NewtonResult`.
@@ -175,8 +190,10 @@ def newton_solve(
                                          improved | (finite & tiny) | (s["ls"] >= line_search))
         it = s["it"] + jnp.where(accept & ~s["first"], 1, 0)
         res = rn / ref
-        # at the floor: the increment is at round-off size and no longer shrinking
+        # at the floor: the increment is at round-off size and no longer shrinking (proven), or
+        # the residual is at the floor that an earlier solve proved (known)
         at_floor = tiny & (dqn >= 0.25 * s["step_prev"])
+        known_floor = rn <= FLOOR_MARGIN * s["floor"]
         status = jnp.where(
             ~finite & accept,
             NONFINITE,
@@ -184,7 +201,7 @@ def newton_solve(
                 accept & (res <= tolerance),
                 SUCCESS,
                 jnp.where(
-                    accept & at_floor & (res <= _STALL_ACCEPT),
+                    accept & (at_floor | known_floor) & (res <= _STALL_ACCEPT),
                     ROUNDOFF,
                     jnp.where(accept & (it >= max_iterations), MAX_ITERATIONS, -1),
                 ),
@@ -232,6 +249,7 @@ def newton_solve(
             "chord": chord,
             "want": want,
             "hard": hard,
+            "floor": jnp.where((status == ROUNDOFF) & at_floor & ~known_floor, rn, s["floor"]),
         }
 
     def factor(s):
@@ -275,10 +293,12 @@ def newton_solve(
         "n_factor": jnp.int32(0),
         "want": jnp.zeros((), bool),
         "hard": jnp.zeros((), bool),
+        "floor": jnp.zeros((), dtype) if floor is None else jnp.asarray(floor, dtype),
     }
     s = jax.lax.while_loop(lambda s: s["status"] < 0, body, init)
     return NewtonResult(q=s["q"], iterations=s["it"], residual=s["res"], status=s["status"], history=s["hist"],
-                        factors=s["F"], factored=s["factored"], factorizations=s["n_factor"])
+                        factors=s["F"], factored=s["factored"], factorizations=s["n_factor"],
+                        floor=s["floor"])
 
 
 # ----------------------------------------------------------------------------------------------
