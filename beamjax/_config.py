@@ -1,10 +1,62 @@
-"""The one place where beamjax configures JAX: float64 by default.
+"""The one place where beamjax configures JAX: float64 by default, and the XLA options of the
+solver programs.
 
 Imported first by ``beamjax/__init__.py``. A user who wants float32 asks for it per scene
 (``analysis.precision = "float32"``) or casts inputs; the global switch stays on so that the
 float64 default holds wherever beamjax is imported.
+
+The solvers' compiled programs (`solver_jit`: the time-step chunk, the initial state, the static
+load step, the modal solve) are compiled with `SOLVER_OPTIONS`, per program, so that a user's
+other JAX code is not affected. Measured on the 2 x 16 bi-pendulum chunk (2-core host, compile /
+compiled 200-step run, `benchmarks/dynamics.py`):
+
+* ``xla_llvm_disable_expensive_passes``: LLVM's expensive passes cost ≈ 20 % of the compile time
+  and nothing measurable at run time (11.6 -> 9.3 s; step 402 -> 402 µs);
+* ``xla_cpu_use_fusion_emitters = False``: XLA:CPU's older elemental emitters instead of its MLIR
+  fusion emitters: 10.4–10.8 s -> 7.3–7.8 s, with the same run time within this host's noise
+  (0.17–0.24 ms per step both).
+
+An option that the installed jaxlib does not know is left out (probed once, on first use, with a
+trivial program), so a newer or older jax only loses the speed-up.
 """
 
+import functools
+
+import equinox as eqx
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+SOLVER_OPTIONS = {"xla_llvm_disable_expensive_passes": True, "xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def solver_compiler_options() -> dict:
+    """The entries of `SOLVER_OPTIONS` that this jaxlib's compiler accepts (probed once)."""
+    known = {}
+    for key, value in SOLVER_OPTIONS.items():
+        try:
+            jax.jit(lambda x: x + 1, compiler_options={key: value}).lower(1.0).compile()
+        except Exception:  # e.g. INVALID_ARGUMENT: No such compile option
+            continue
+        known[key] = value
+    return known
+
+
+def solver_jit(fn):
+    """``equinox.filter_jit(fn)``, compiled with `solver_compiler_options` when it is a top-level
+    program (decided at the first call, not at import: probing needs the backend, which a user may
+    still be configuring). Called on tracers (inside a user's ``jit``, ``grad`` or ``vmap``) it
+    is a plain ``filter_jit``: JAX takes compiler options only on top-level programs."""
+    nested = eqx.filter_jit(fn)
+
+    @functools.cache
+    def top_level():
+        return eqx.filter_jit(fn, compiler_options=solver_compiler_options())
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs)))
+        return (nested if traced else top_level())(*args, **kwargs)
+
+    return call

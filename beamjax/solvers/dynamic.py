@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import linalg as _linalg
+from .._config import solver_jit
 from ..rotation import rescale_rates
 from .newton import NEWTON_METHODS, ROUNDOFF, implicit_root, newton_solve, stop_gradient
 from .static import constrained_system, model_length
@@ -74,7 +75,8 @@ class DynamicSettings(eqx.Module):
         newton: "modified" (default) or "full" (`newton_solve`): "modified" keeps the factored
             iteration matrix across iterations and time steps and factors it anew only when
             an iteration with it fails to lower the residual, lowers it by less than 4x, or
-            ``refactor_after`` iterations of one step have not converged; "full" evaluates and
+            ``refactor_after`` iterations of one step have not converged (unless the contraction
+            just observed predicts convergence at the next iteration); "full" evaluates and
             factors it at every iteration.
             Both converge to the same tolerance.
         refactor_after: see ``newton``.
@@ -360,12 +362,7 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
     return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
 
-# XLA:CPU option for the solver's programs: LLVM's expensive passes cost ≈ 20 % of the chunk's
-# compile time and nothing measurable at run time (2 x 16 bi-pendulum: compile 11.6 -> 9.3 s,
-# step 402 -> 402 µs); set per program, so a user's other JAX code is not affected.
-COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
-
-run_chunk = eqx.filter_jit(_run_chunk, compiler_options=COMPILER_OPTIONS)
+run_chunk = solver_jit(_run_chunk)  # XLA options: beamjax/_config.py
 
 
 def _initial_state(model, settings: DynamicSettings):
@@ -391,7 +388,7 @@ def _initial_state(model, settings: DynamicSettings):
     return st, k
 
 
-_start = eqx.filter_jit(_initial_state, compiler_options=COMPILER_OPTIONS)
+_start = solver_jit(_initial_state)
 
 
 def initial_state(model, settings: DynamicSettings):

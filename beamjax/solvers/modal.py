@@ -56,6 +56,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from .._config import solver_jit
 from ..linalg import band_factor, band_matvec, band_solve
 
 __all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace", "modal_analysis"]
@@ -366,7 +367,7 @@ class ModalSolution(eqx.Module):
     converged: jax.Array
 
 
-@eqx.filter_jit
+@solver_jit
 def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int = 200, shift=0.0,
                    tol: float = 1e-10) -> ModalSolution:
     """Lowest natural frequencies of ``model`` about the state ``z`` (FORMULATION §5, §7).

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._config import solver_jit
 from ..rotation import rescale
 from .newton import STATUS_MESSAGES, ROUNDOFF, implicit_root, newton_solve, stop_gradient
 
@@ -156,7 +157,7 @@ def _load_step(model, z, t, k, settings: StaticSettings):
     return eqx.tree_at(lambda r: r.q, res, model.merge(q, lam))
 
 
-@eqx.filter_jit
+@solver_jit
 def load_step(model, z, t, k, settings: StaticSettings):
     """One static load step to load factor ``t`` from the converged state ``z`` (n_blocks, 6).
 
