@@ -114,9 +114,10 @@ def _solve_static(scene, model, sink, progress):
     return {**stack_steps(steps, recorder.static_arrays()), **joints}, solution.status, solution.message
 
 
-def _initial_block(model, settings, recorder):
-    """Step 0 of a transient solve (the state at rest at t = 0), as `solve_dynamic` stores it."""
-    st, k, (kin, strain, pot) = _dynamic.start(model, settings)
+def _initial_block(model, initial, recorder):
+    """Step 0 of a transient solve (the state at rest at t = 0, ``initial`` from `start`), as
+    `solve_dynamic` stores it."""
+    st, k, (kin, strain, pot) = initial
     q, lam = model.split(np.asarray(st.z))
     return recorder.block({
         "t": np.asarray(st.t)[None], "q": q[None], "kinetic": kin[None], "strain": strain[None],
@@ -129,10 +130,11 @@ def _solve_dynamic(scene, model, sink, progress):
     settings = scene.dynamic_settings()
     recorder = DynamicRecorder(model, beams=scene.output_beams)
     sink.open(recorder.static_arrays())
-    sink.extend(_initial_block(model, settings, recorder))
+    initial = _dynamic.start(model, settings)
+    sink.extend(_initial_block(model, initial, recorder))
     solution = _dynamic.solve_dynamic(model, settings,
                                       on_chunk=lambda out: sink.extend(recorder.block(out)),
-                                      progress=progress)
+                                      progress=progress, initial=initial)
     data = {**recorder.static_arrays(), **recorder.solution_block(solution)}
     return data, solution.status, solution.message
 

@@ -155,6 +155,34 @@ def test_initial_energies_are_those_of_the_model(double_pendulum_runs):
     assert sol.kinetic[1] > 1.0 and sol.potential[1] < -1.0
 
 
+def test_start_compiles_the_time_step_program(double_pendulum_runs):
+    """`start` compiles the chunk program beside the initial state (placeholder arguments of the
+    real call's shapes and dtypes): the time loop that follows compiles nothing, and integrates
+    what a solve that compiles as it goes integrates."""
+    import jax
+
+    from beamjax.solvers.dynamic import start
+
+    model, runs = double_pendulum_runs
+    settings = DynamicSettings(t_end=0.2, dt=0.02, rho_inf=0.9, chunk=7, iteration_matrix="paper")  # a new program
+    initial = start(model, settings)
+    compiles = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        sol = solve_dynamic(model, settings, initial=initial)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert sol.status == "success", sol.message
+    assert compiles == []
+    ref = runs[0.02][0]
+    np.testing.assert_allclose(sol.q, ref.q[: len(sol.q)], rtol=0, atol=1e-12 * np.abs(ref.q).max())
+
+
 def test_energy_decays_with_rho_inf_below_one(swing_runs):
     """Numerical dissipation: the energy averaged over each swing period decreases period after
     period (within a period the discrete energy oscillates at the 1e-5 level with the elastic

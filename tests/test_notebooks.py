@@ -7,7 +7,6 @@ deflection over four ply angles at every ply along the axis (within 1e-3 relativ
 bi-pendulum's lateral excursion lowered by the optimiser."""
 
 import json
-import os
 import pathlib
 
 import numpy as np

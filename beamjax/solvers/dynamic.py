@@ -36,6 +36,7 @@ report, and every finished step is kept.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import math
 from typing import Callable, Optional
@@ -376,6 +377,7 @@ def _initial_state(model, settings: DynamicSettings):
         k = jax.lax.stop_gradient(bp * m_mean + model.translational_stiffness_scale())
     else:
         k = jnp.asarray(1.0, dtype)
+    k = jnp.asarray(k, dtype)  # the shapes and dtypes of _chunk_arguments
     n = model.n_nodes
     zero = jnp.zeros((n, 6), dtype)
     z = model.merge(zero)
@@ -396,20 +398,44 @@ def initial_state(model, settings: DynamicSettings):
     return _start(model, settings)
 
 
-def start(model, settings: DynamicSettings):
+def _chunk_arguments(model, settings: DynamicSettings):
+    """Placeholder arguments of `run_chunk` with the shapes and dtypes of a real call (a zero
+    state, ok False, no step to compute): calling it with them compiles the chunk program and
+    runs nothing of the time loop."""
+    dtype = model.X.dtype
+    zeros = jnp.zeros((model.n_nodes, 6), dtype)
+    st = DynamicState(t=jnp.zeros((), dtype), z=jnp.zeros((model.n_blocks, 6), dtype), v=zeros, acc=zeros, a=zeros)
+    return model, st, jnp.asarray(False), jnp.zeros((), dtype), settings, jnp.int32(0)
+
+
+def start(model, settings: DynamicSettings, compile_chunk: bool = True):
     """``(state, k, energies)`` at t = 0, energies as numpy ``(kinetic, strain, potential)``.
 
     The run starts at rest in the reference configuration (q = 0, v = 0), so all three energies
     are zero there: no velocity, the strains (F20) vanish in the reference configuration, and the
     load potential is −Σ f·u (tested against the model's own energies of that state, which are
-    exactly zero; evaluating them was about a fifth of the initial program's kernels)."""
-    st, k = _start(model, settings)
+    exactly zero; evaluating them was about a fifth of the initial program's kernels).
+
+    ``compile_chunk``: also compile the time-step chunk program (`run_chunk`), in this thread,
+    while the initial state is compiled and computed in a worker thread: XLA compiles without
+    holding Python's lock, so on two or more cores the two compilations overlap (2 x 16
+    bi-pendulum, 2 cores: first solve 10.5 -> 8.6–8.9 s). Once compiled, this costs a call of the
+    chunk program that computes no step (≈ 1 ms). The worker thread sees JAX's global settings,
+    not thread-local contexts of the caller (``with jax.default_device(...)``): set those
+    globally, or pass False."""
+    if compile_chunk:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+            initial = pool.submit(_start, model, settings)
+            run_chunk(*_chunk_arguments(model, settings))
+            st, k = initial.result()
+    else:
+        st, k = _start(model, settings)
     zero = np.zeros((), np.asarray(st.t).dtype)
     return st, k, (zero, zero.copy(), zero.copy())
 
 
 def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable] = None,
-                  progress: Optional[Callable] = None) -> DynamicSolution:
+                  progress: Optional[Callable] = None, initial=None) -> DynamicSolution:
     """Integrate the model from rest at t = 0 to ``settings.t_end``.
 
     Args:
@@ -419,15 +445,19 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
             that chunk (dict of numpy arrays: t, q, v, joint_forces, iterations, residual, kinetic,
             strain, potential) — for streaming to a file.
         progress: optional ``progress(t, t_end)`` after each chunk.
+        initial: the output of `start` for this model and settings, if the caller has it (the
+            programs are then compiled already); None: `start` is called here.
 
     Returns:
         `DynamicSolution` (status "failed" with every finished step kept when a step fails after
-        ``max_cuts`` cuts).
+        ``max_cuts`` cuts); ``compile_seconds`` is the time before the time loop (`start`: the
+        compilation of both programs on a first call).
     """
     import time as _time
 
     t0 = _time.perf_counter()
-    st, k, (kin, strain, pot) = start(model, settings)
+    st, k, (kin, strain, pot) = start(model, settings) if initial is None else initial
+    compile_s = _time.perf_counter() - t0
     n_out_total = settings.n_steps // settings.every
     ok = jnp.asarray(True)
     lists = {key: [] for key in ("t", "q", "v", "iterations", "factorizations", "residual", "kinetic", "strain",
@@ -441,15 +471,12 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
 
     record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None], np.zeros(1, np.int32),
            np.zeros(1, np.int32), np.zeros(1), kin[None], strain[None], pot[None])
-    done, compile_s, status, message = 0, 0.0, "success", ""
+    done, status, message = 0, "success", ""
     t_last = 0.0
     while done < n_out_total:
         n_out = min(settings.chunk, n_out_total - done)
-        tc = _time.perf_counter()
         st, ok, outs = run_chunk(model, st, ok, k, settings, jnp.int32(n_out))
         outs = jax.tree_util.tree_map(np.asarray, outs)
-        if done == 0:
-            compile_s = _time.perf_counter() - tc
         n_good = int(np.sum(outs["valid"]))
         sl = slice(0, n_good)
         record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl], outs["factorizations"][sl],
