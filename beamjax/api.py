@@ -23,6 +23,7 @@ finished part (``throw=True``) or is returned with ``status="failed"`` (``throw=
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from typing import Callable, Optional
 
@@ -53,18 +54,28 @@ class SolverError(RuntimeError):
 
 @contextlib.contextmanager
 def _compile_timer():
-    """Sum the durations of JAX's compile events ("/jax/core/compile/...") inside the block."""
-    total = [0.0]
+    """Wall time spent in JAX's compile events ("/jax/core/compile/...") inside the block: the
+    length of the union of their intervals (a dynamic solve compiles two programs at once, in two
+    threads, and tracing, lowering and compiling are separate events), yielded as a one-element
+    list filled when the block ends."""
+    total, intervals = [0.0], []
 
     def listener(event, duration, **kwargs):
         if event.startswith("/jax/core/compile/"):
-            total[0] += duration
+            end = time.perf_counter()  # listeners are called as the event ends
+            intervals.append((end - duration, end))
 
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
         yield total
     finally:
         jax.monitoring.unregister_event_duration_listener(listener)
+        covered, reach = 0.0, -math.inf
+        for a, b in sorted(intervals):
+            if b > reach:
+                covered += b - max(a, reach)
+                reach = b
+        total[0] = covered
 
 
 class _Sink:

@@ -263,3 +263,22 @@ def test_modes_about_a_tensioned_static_state():
     assert results.n_steps == 1 and results["time"][0] == 1.0
     u_end = results["beams/bar/x"][0, -1, 0] - L_BAR
     np.testing.assert_allclose(u_end, P_EULER * L_BAR / (E * B_W * H), rtol=1e-3)
+
+
+def test_compile_time_counts_overlapping_events_once():
+    """The reported compile time is wall time: overlapping compile events (two programs compiled
+    at once in two threads, or nested phases) count once, other events not at all."""
+    import time
+
+    import jax.monitoring
+
+    from beamjax.api import _compile_timer
+
+    with _compile_timer() as seconds:
+        time.sleep(0.2)
+        jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.2)
+        jax.monitoring.record_event_duration_secs("/jax/core/compile/jaxpr_trace_duration", 0.1)  # inside it
+        time.sleep(0.1)
+        jax.monitoring.record_event_duration_secs("/jax/core/compile/backend_compile_duration", 0.05)
+        jax.monitoring.record_event_duration_secs("/jax/some/other/event", 5.0)
+    assert seconds[0] == pytest.approx(0.25, abs=0.02)  # the sum of the compile events is 0.35
