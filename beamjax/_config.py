@@ -6,7 +6,8 @@ Imported first by ``beamjax/__init__.py``. A user who wants float32 asks for it 
 float64 default holds wherever beamjax is imported.
 
 The solvers' compiled programs (`solver_jit`: the time-step chunk, the initial state, the static
-load step, the modal solve) are compiled with `SOLVER_OPTIONS`, per program, so that a user's
+load step, the modal solve; the gradient, optimisation-step and sweep programs of
+`beamjax.design`) are compiled with `SOLVER_OPTIONS`, per program, so that a user's
 other JAX code is not affected. Measured on the 2 x 16 bi-pendulum chunk (2-core host, compile /
 compiled 200-step run, `benchmarks/dynamics.py`):
 
@@ -14,7 +15,8 @@ compiled 200-step run, `benchmarks/dynamics.py`):
   and nothing measurable at run time (11.6 -> 9.3 s; step 402 -> 402 µs);
 * ``xla_cpu_use_fusion_emitters = False``: XLA:CPU's older elemental emitters instead of its MLIR
   fusion emitters: 10.4–10.8 s -> 7.3–7.8 s, with the same run time within this host's noise
-  (0.17–0.24 ms per step both).
+  (0.17–0.24 ms per step both); the reverse-mode program of the transient gradient test
+  (tests/test_design_dynamic.py) compiles in 30.5 s instead of 40.0 s.
 
 An option that the installed jaxlib does not know is left out (probed once, on first use, with a
 trivial program), so a newer or older jax only loses the speed-up.
@@ -43,16 +45,17 @@ def solver_compiler_options() -> dict:
     return known
 
 
-def solver_jit(fn):
-    """``equinox.filter_jit(fn)``, compiled with `solver_compiler_options` when it is a top-level
-    program (decided at the first call, not at import: probing needs the backend, which a user may
-    still be configuring). Called on tracers (inside a user's ``jit``, ``grad`` or ``vmap``) it
-    is a plain ``filter_jit``: JAX takes compiler options only on top-level programs."""
-    nested = eqx.filter_jit(fn)
+def solver_jit(fn, jit=eqx.filter_jit, **jit_kwargs):
+    """``jit(fn, **jit_kwargs)`` (default ``equinox.filter_jit``), compiled with
+    `solver_compiler_options` when it is a top-level program (decided at the first call, not at
+    import: probing needs the backend, which a user may still be configuring). Called on tracers
+    (inside a user's ``jit``, ``grad`` or ``vmap``) it is the plain ``jit``: JAX takes compiler
+    options only on top-level programs."""
+    nested = jit(fn, **jit_kwargs)
 
     @functools.cache
     def top_level():
-        return eqx.filter_jit(fn, compiler_options=solver_compiler_options())
+        return jit(fn, compiler_options=solver_compiler_options(), **jit_kwargs)
 
     @functools.wraps(fn)
     def call(*args, **kwargs):

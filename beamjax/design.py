@@ -25,6 +25,7 @@ Pure functions of scenes and arrays: no files (``beamjax.io`` and the CLI write 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Callable, Mapping, Optional
@@ -35,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ._config import solver_jit
 from .api import solve
 from .scene import Scene, SceneError
 
@@ -99,7 +101,8 @@ def value_and_grad(scene: Scene, objective: Callable, paths, mode: str = "revers
     paths = list(paths)
     for p in paths:
         scene.get(p)  # a clear SceneError for an unknown path
-    return jax.jit(_value_and_grad(_objective_fn(scene, objective, lambda x: {p: x[p] for p in paths}), mode))
+    return solver_jit(_value_and_grad(_objective_fn(scene, objective, lambda x: {p: x[p] for p in paths}), mode),
+                      jax.jit)
 
 
 class OptimizeResult(eqx.Module):
@@ -226,7 +229,7 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, Optional
             return vg(x)
         return jax.lax.cond(reuse, lambda: stored, lambda: vg(x))
 
-    @jax.jit
+    @functools.partial(solver_jit, jit=jax.jit)
     def step(x, state, reuse):
         value, grad = evaluate(x, state, reuse)
         gnorm = projected_grad_norm(x, grad)
@@ -356,9 +359,9 @@ class Sweeper:
         # their own end (a vmapped while loop sharded by the partitioner runs until every design
         # of the whole batch has converged, with an all-reduce of its predicate per iteration)
         spec = jax.sharding.PartitionSpec("design")
-        self._batched = jax.jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec, out_specs=spec,
-                                              check_vma=False),
-                                in_shardings=self.sharding, out_shardings=self.sharding)
+        self._batched = solver_jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec, out_specs=spec,
+                                                 check_vma=False),
+                                   jax.jit, in_shardings=self.sharding, out_shardings=self.sharding)
 
     def __call__(self, values: Mapping[str, np.ndarray]) -> SweepResult:
         t0 = time.perf_counter()
