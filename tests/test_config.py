@@ -33,3 +33,10 @@ def test_solver_jit_at_top_level_and_nested():
     np.testing.assert_allclose(jax.jit(lambda x: f(x, 2))(x), 2 * np.sin(np.linspace(0.0, 1.0, 5)), rtol=1e-15)
     np.testing.assert_allclose(jax.grad(lambda s: f(s, 2))(0.3), 2 * np.cos(0.3), rtol=1e-15)
     np.testing.assert_allclose(jax.vmap(lambda s: f(s, 1))(x), np.sin(np.linspace(0.0, 1.0, 5)), rtol=1e-15)
+
+
+def test_solver_jit_takes_the_jit_and_its_keywords():
+    f = _config.solver_jit(lambda x, n: x * n, jax.jit, static_argnums=1)
+    assert float(f(jnp.asarray(2.0), 3)) == 6.0
+    assert float(jax.jit(lambda x: f(x, 4))(jnp.asarray(2.0))) == 8.0
+    assert float(jax.grad(lambda x: f(x, 5))(1.0)) == 5.0
