@@ -242,7 +242,7 @@ def _step(model, st, h, coefs, k, settings, reuse=None, floor=None):
     return DynamicState(t=st.t + h, z=model.merge(q, lam), v=v, acc=acc, a=a_new), res
 
 
-def _advance(model, st, h_nominal, coefs, k, settings, active=True, memory=None):
+def _advance(model, st, h_nominal, coefs, k, settings, active, memory):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
     ``active`` (bool, may be traced) False: nothing is computed (the state comes back unchanged,
@@ -261,8 +261,6 @@ def _advance(model, st, h_nominal, coefs, k, settings, active=True, memory=None)
     on. Otherwise the cuts run in a ``lax.while_loop``."""
     t_goal = jax.lax.stop_gradient(st.t + h_nominal)
     tiny = 1e-9 * jax.lax.stop_gradient(h_nominal)
-    if memory is None:
-        memory = _memory(model, settings, st.t.dtype)
 
     def attempt(s, h, memory):
         floor, reuse = memory
@@ -297,8 +295,6 @@ def _advance(model, st, h_nominal, coefs, k, settings, active=True, memory=None)
             return (jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations,
                     r.factorizations, r.residual, good, memory_new)
 
-        if active is True:
-            return one_step()
         return jax.lax.cond(active, one_step,
                             lambda: (st, jnp.int32(0), jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False),
                                      memory))
@@ -374,10 +370,10 @@ def _initial_state(model, settings: DynamicSettings):
     bp = (1 - am) / (beta * h**2 * (1 - af))
     if model.n_joints:
         m_mean = jnp.mean(model._nodal_masses())
-        k = jax.lax.stop_gradient(bp * m_mean + model.translational_stiffness_scale())
+        # in the model's dtype, as _chunk_arguments assumes (dt may be a float64 leaf)
+        k = jax.lax.stop_gradient(bp * m_mean + model.translational_stiffness_scale()).astype(dtype)
     else:
         k = jnp.asarray(1.0, dtype)
-    k = jnp.asarray(k, dtype)  # the shapes and dtypes of _chunk_arguments
     n = model.n_nodes
     zero = jnp.zeros((n, 6), dtype)
     z = model.merge(zero)

@@ -122,8 +122,8 @@ def newton_solve(
       search with stale factors), (c) it lowered the residual by less than a factor 4
       (``_SLOW_CONTRACTION``), or (d) ``refactor_after`` iterations of this solve used the same
       factors without converging — unless the last contraction ‖r_k‖ / ‖r_{k−1}‖, repeated once,
-      would reach the tolerance (then one more iteration with them, at most one). After (b)–(d) the solve goes on as full Newton (a hard step
-      gets quadratic convergence back). Convergence is judged on the true residual,
+      would reach the tolerance (then one more iteration with them, at most one). After (b)–(d)
+      the solve goes on as full Newton (a hard step gets quadratic convergence back). Convergence is judged on the true residual,
       so the converged state meets the same tolerance; what changes is the cost: residual
       evaluations and back-substitutions instead of tangents and factorizations.
 
@@ -214,7 +214,7 @@ def newton_solve(
             slow = stale & accept & (rn > _SLOW_CONTRACTION * s["rn"])
             # (d) unless the contraction just observed (linear: kept factors) predicts convergence
             # at the next iteration (one more back-substitution instead of a factorization)
-            converges_next = stale & accept & (rn * rn <= tolerance * ref * s["rn"]) & (chord <= refactor_after)
+            converges_next = stale & accept & (rn * rn <= tolerance * ref * s["rn"]) & (chord == refactor_after)
             failing = reject | slow | ((chord >= refactor_after) & ~converges_next)  # the kept factors do not do
             want = need_dir & (~s["factored"] | failing | s["hard"])
             hard = s["hard"] | (need_dir & failing)
