@@ -470,7 +470,7 @@ INVALID = [
      '"moment", "distributed_force"', ""),
     ("loads.0.value", [1.0, 2.0], "loads.0.value: expected a 3-vector [x, y, z], got shape (2,)",
      ""),
-    ("loads.0.value", [1.0, "2", 3.0], "loads.0.value: expected a 3-vector", "a list"),
+    ("loads.0.value", [1.0, "2", 3.0], 'loads.0.value[1] is the string "2"; expected a number', ""),
     ("loads.0.history", [[0, 0, 1]], "loads.0.history: expected an (H, 2) list [[t, value], ...]",
      "shape (1, 3)"),
     ("loads.0.history", [[0, 0], [1, 1], [0.5, 2]], "loads.0.history: t must increase strictly; "

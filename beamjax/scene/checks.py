@@ -1,0 +1,572 @@
+"""Value checks of scene keys (one per type of :data:`beamjax.scene.schema.TYPES`) and the checks
+that relate several keys of one entry (one function per table).
+
+Every check raises :class:`SceneError` with a message that starts with the key path of the
+offending value and names the valid values or range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import model as _model
+from ..solvers import dynamic as _dynamic
+from .schema import BOX_WALLS, Key
+
+__all__ = ["SceneError", "FrozenDict", "Context", "check_value", "check_entry_relations", "time_steps",
+           "check_time_step", "resolve_node", "quote", "choices_text", "type_name"]
+
+
+class SceneError(ValueError):
+    """An invalid scene. The message starts with the key path of the offending value."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Static structure: a hashable, ordered, immutable mapping
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class FrozenDict:
+    """An immutable, hashable, insertion-ordered mapping (the static part of a scene).
+
+    Values are str, int, float, bool, None, tuples or FrozenDicts.
+    """
+
+    items_: tuple = ()
+
+    @classmethod
+    def of(cls, mapping: Mapping) -> "FrozenDict":
+        return cls(tuple((k, freeze(v)) for k, v in mapping.items()))
+
+    def __getitem__(self, key):
+        for k, v in self.items_:
+            if k == key:
+                return v
+        raise KeyError(key)
+
+    def get(self, key, default=None):
+        for k, v in self.items_:
+            if k == key:
+                return v
+        return default
+
+    def __contains__(self, key) -> bool:
+        return any(k == key for k, _ in self.items_)
+
+    def __iter__(self):
+        return (k for k, _ in self.items_)
+
+    def __len__(self) -> int:
+        return len(self.items_)
+
+    def keys(self):
+        return [k for k, _ in self.items_]
+
+    def values(self):
+        return [v for _, v in self.items_]
+
+    def items(self):
+        return list(self.items_)
+
+
+def freeze(v):
+    """Mappings -> FrozenDict, lists -> tuples (recursively)."""
+    if isinstance(v, FrozenDict):
+        return v
+    if isinstance(v, Mapping):
+        return FrozenDict.of(v)
+    if isinstance(v, (list, tuple)):
+        return tuple(freeze(x) for x in v)
+    return v
+
+
+def thaw(v):
+    """FrozenDict -> dict, tuples -> lists (recursively)."""
+    if isinstance(v, FrozenDict):
+        return {k: thaw(x) for k, x in v.items()}
+    if isinstance(v, tuple):
+        return [thaw(x) for x in v]
+    return v
+
+
+# ----------------------------------------------------------------------------------------------
+# Words
+# ----------------------------------------------------------------------------------------------
+
+
+def quote(s) -> str:
+    """A value quoted for a message: strings in double quotes, others as repr."""
+    return json.dumps(s, ensure_ascii=False) if isinstance(s, str) else repr(s)
+
+
+def choices_text(options) -> str:
+    return ", ".join(quote(o) for o in options)
+
+
+def type_name(v) -> str:
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, Mapping):
+        return "a table"
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    return type(v).__name__
+
+
+def _what_is(v) -> str:
+    """A value described for an element message: 'the string "0"', 'the boolean true', 'a table'."""
+    if isinstance(v, bool):
+        return f"the boolean {'true' if v else 'false'}"
+    if isinstance(v, str):
+        return f"the string {quote(v)}"
+    return type_name(v)
+
+
+def _number_text(x) -> str:
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
+_SINGULAR = {"materials": "material", "laminates": "laminate", "sections": "section", "beams": "beam"}
+
+
+@dataclasses.dataclass
+class Context:
+    """What an entry may refer to: the structure parsed so far and beam name -> number of nodes."""
+
+    struct: dict
+    beam_nodes: dict = dataclasses.field(default_factory=dict)
+
+    def defined(self, table: str) -> list:
+        return list(self.beam_nodes) if table == "beams" else list(self.struct.get(table, {}))
+
+
+# ----------------------------------------------------------------------------------------------
+# Checks of one value
+# ----------------------------------------------------------------------------------------------
+
+
+def string(path: str, v) -> str:
+    if not isinstance(v, str):
+        raise SceneError(f"{path}: expected a string, got {type_name(v)}")
+    return v
+
+
+def choice(path: str, v, options) -> str:
+    string(path, v)
+    if v not in options:
+        raise SceneError(f"{path}: {quote(v)} is not valid; choose one of {choices_text(options)}")
+    return v
+
+
+def boolean(path: str, v) -> bool:
+    if not isinstance(v, bool):
+        raise SceneError(f"{path}: expected true or false, got {type_name(v)}")
+    return v
+
+
+def integer(path: str, v, minimum: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)
+        else:
+            raise SceneError(f"{path}: expected an integer >= {minimum}, got {quote(v)}")
+    if v < minimum:
+        raise SceneError(f"{path}: {v} is not valid; need an integer >= {minimum}")
+    return v
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def real(path: str, v, key: Key | None = None) -> np.ndarray:
+    """A finite number in the range of ``key``, as a 0-d float array."""
+    if not _is_number(v):
+        raise SceneError(f"{path}: expected a number, got {type_name(v)}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise SceneError(f"{path}: {x} is not valid; need a finite number")
+    if key is not None and key.lo is not None:
+        lo = key.lo
+        if key.hi is not None:
+            if not lo <= x <= key.hi:
+                raise SceneError(f"{path}: {quote(v)} is not valid; need {_number_text(lo)} <= {key.name} "
+                                 f"<= {_number_text(key.hi)}")
+        elif not (x > lo if key.lo_open else x >= lo):
+            raise SceneError(f"{path}: {quote(v)} is not valid; need a number {'>' if key.lo_open else '>='} "
+                             f"{_number_text(lo)}")
+    return np.asarray(x)
+
+
+_SHAPE_WORDS = {
+    (): "a number",
+    (3,): "a 3-vector [x, y, z]",
+    (None,): "a list of numbers",
+    (None, 3): "a list of 3-vectors [[x, y, z], ...]",
+    (None, 2): "a list of 2-D points [[xi2, xi3], ...]",
+    (9, 9): "a 9x9 matrix (a list of 9 lists of 9 numbers)",
+    (3, 3): "a 3x3 matrix (a list of 3 lists of 3 numbers)",
+}
+
+
+def _non_number(v, index=""):
+    """(index text, element) of the first element of nested lists that is neither a number nor a
+    list, or None."""
+    if _is_number(v):
+        return None
+    if isinstance(v, (list, tuple)):
+        for i, x in enumerate(v):
+            bad = _non_number(x, f"{index}[{i}]")
+            if bad is not None:
+                return bad
+        return None
+    return index, v
+
+
+def array(path: str, v, shape: tuple, words: str | None = None) -> np.ndarray:
+    """``v`` as a finite float array of ``shape`` (None = any length >= 1)."""
+    words = words or _SHAPE_WORDS.get(shape, f"an array of shape {shape}")
+    if not isinstance(v, (list, tuple)) and not _is_number(v):
+        raise SceneError(f"{path}: expected {words}, got {type_name(v)}")
+    bad = _non_number(v)
+    if bad is not None:
+        raise SceneError(f"{path}{bad[0]} is {_what_is(bad[1])}; expected a number")
+    try:
+        a = np.array(v, dtype=float)
+    except ValueError:  # ragged
+        raise SceneError(f"{path}: expected {words}, got rows of different lengths") from None
+    if a.ndim != len(shape) or any(s is not None and n != s for n, s in zip(a.shape, shape)):
+        got = "a number" if a.ndim == 0 else f"shape {a.shape}"
+        raise SceneError(f"{path}: expected {words}, got {got}")
+    if a.ndim and min(a.shape) == 0:
+        raise SceneError(f"{path}: expected {words}, got an empty list")
+    if not np.all(np.isfinite(a)):
+        raise SceneError(f"{path}: values must be finite")
+    return a
+
+
+def history(path: str, v) -> np.ndarray:
+    h = array(path, v, (None, 2), "an (H, 2) list [[t, value], ...]")
+    if np.any(np.diff(h[:, 0]) <= 0):
+        k = int(np.argmax(np.diff(h[:, 0]) <= 0))
+        raise SceneError(f"{path}: t must increase strictly; row {k + 1} has t = {float(h[k + 1, 0])!r} "
+                         f"after t = {float(h[k, 0])!r}")
+    return h
+
+
+def nonzero_vector(path: str, v) -> np.ndarray:
+    a = array(path, v, (3,))
+    if np.linalg.norm(a) == 0:
+        raise SceneError(f"{path}: the vector must be nonzero")
+    return a
+
+
+def reference(path: str, v, defined, table: str) -> str:
+    string(path, v)
+    if v not in defined:
+        listing = choices_text(defined) if defined else "none"
+        raise SceneError(f"{path}: {quote(v)} is not a defined {_SINGULAR[table]}; defined {table}: "
+                         f"{listing}")
+    return v
+
+
+def _unique(path: str, items, what: str, given) -> None:
+    if len(set(items)) != len(items):
+        raise SceneError(f"{path}: each {what} may appear only once, got {list(given)}")
+
+
+_NODE_RE = re.compile(r"^(?P<beam>.+):(?P<node>[^:]+)$")
+
+
+def node_ref(path: str, v, beams: Mapping[str, int], allow_ground=False) -> str:
+    """Check a node reference "<beam>:start|end|<index>" (or "ground"); beams: name -> n_nodes."""
+    string(path, v)
+    if allow_ground and v == "ground":
+        return v
+    m = _NODE_RE.match(v)
+    ground = '"ground" or ' if allow_ground else ""
+    if m is None:
+        raise SceneError(f'{path}: {quote(v)} is not a node reference; use {ground}"<beam>:start", '
+                         f'"<beam>:end" or "<beam>:<node index>"')
+    beam, node = m.group("beam"), m.group("node")
+    reference(path, beam, list(beams), "beams")
+    n = beams[beam]
+    if node in ("start", "end"):
+        return v
+    try:
+        i = int(node)
+    except ValueError:
+        raise SceneError(f'{path}: {quote(v)} is not a node reference; use "{beam}:start", '
+                         f'"{beam}:end" or "{beam}:<index>" with index in 0..{n - 1} '
+                         f'(or -{n}..-1 from the end)') from None
+    if not -n <= i < n:
+        raise SceneError(f"{path}: node {i} is out of range for beam {quote(beam)} ({n} nodes); "
+                         f"valid indices are 0..{n - 1} (or -{n}..-1 from the end)")
+    return v
+
+
+def resolve_node(ref: str, beams: Mapping[str, int]) -> tuple[str, int]:
+    """A validated node reference -> (beam, local node index in 0..n-1)."""
+    beam, node = ref.rsplit(":", 1)
+    n = beams[beam]
+    i = {"start": 0, "end": n - 1}.get(node)
+    return beam, (int(node) % n) if i is None else i
+
+
+# Lengths named by a key's shape, from the values of its entry checked before it.
+_LENGTHS = {
+    "plies": lambda e: e["angles"].shape[0],
+    "fixed dofs": lambda e: len(_model.DOF_NAMES) if e["fix"] == "all" else len(e["fix"]),
+}
+
+
+def check_value(path: str, v, key: Key, ctx: Context, entry: Mapping) -> Any:
+    """The checked value of ``key`` (NumPy arrays for numbers, Python values otherwise).
+    ``entry``: the values of the same entry checked so far (keys declared earlier)."""
+    t = key.type
+    if t == "string":
+        return string(path, v)
+    if t == "choice":
+        return choice(path, v, key.choices)
+    if t == "bool":
+        return boolean(path, v)
+    if t == "int":
+        return integer(path, v, int(key.lo))
+    if t == "number":
+        x = real(path, v, key)
+        return x if key.numeric else float(x)
+    if t == "array":
+        if isinstance(key.shape, str):
+            n = _LENGTHS[key.shape](entry)
+            return array(path, v, (n,), f"a list of {n} numbers (one per {key.shape[:-1]})")
+        return array(path, v, key.shape)
+    if t == "vector":
+        return nonzero_vector(path, v)
+    if t == "history":
+        return history(path, v)
+    if t == "per_ply":
+        if isinstance(v, list):
+            k = _LENGTHS[key.shape](entry)
+            a = array(path, v, (k,), f"one number or a list of {k} numbers (one per ply)")
+        else:
+            a = real(path, v)
+        if np.any(a <= 0):
+            raise SceneError(f"{path}: ply thicknesses must be > 0")
+        return a
+    if t == "ref":
+        return reference(path, v, ctx.defined(key.ref), key.ref)
+    if t in ("refs", "ref_or_refs"):
+        what = _SINGULAR[key.ref]
+        if t == "ref_or_refs" and isinstance(v, str):
+            return reference(path, v, ctx.defined(key.ref), key.ref)
+        if not isinstance(v, list) or not v:
+            one = f"a {what} name or " if t == "ref_or_refs" else "a non-empty "
+            raise SceneError(f"{path}: expected {one}list of {what} names, got {quote(v)}")
+        names = tuple(reference(f"{path}.{j}", x, ctx.defined(key.ref), key.ref) for j, x in enumerate(v))
+        if key.unique:
+            _unique(path, names, what, v)
+        return names
+    if t in ("node", "node_or_ground"):
+        return node_ref(path, v, ctx.beam_nodes, allow_ground=t == "node_or_ground")
+    if t == "dofs":
+        if v == "all":
+            return "all"
+        if not isinstance(v, list) or not v:
+            raise SceneError(f'{path}: expected "all" or a list of {choices_text(key.choices)}, '
+                             f"got {quote(v)}")
+        dofs = tuple(choice(f"{path}.{j}", d, key.choices) for j, d in enumerate(v))
+        if key.unique:
+            _unique(path, dofs, "dof", dofs)
+        return dofs
+    raise AssertionError(t)  # "table" keys are entries of their own (beamjax.scene.parse)
+
+
+# ----------------------------------------------------------------------------------------------
+# Checks that relate several keys of one entry: fn(path, variant, values, params, struct, ctx)
+# ----------------------------------------------------------------------------------------------
+
+_JOINT_ORTHO_TOL = 1e-6  # |cos| between a universal joint's axes (as beamjax.joints checks)
+
+
+def _symmetric(path: str, J: np.ndarray, what: str, rtol: float) -> None:
+    scale = max(float(np.max(np.abs(J))), np.finfo(float).tiny)
+    if np.max(np.abs(J - J.T)) > rtol * scale:
+        i, j = np.unravel_index(np.argmax(np.abs(J - J.T)), J.shape)
+        raise SceneError(f"{path}: the {what} must be symmetric; entry [{i}][{j}] = {float(J[i, j])!r} "
+                         f"but [{j}][{i}] = {float(J[j, i])!r}")
+
+
+def _laminate(path, variant, e, p, s, ctx):
+    if ("material" in e) == ("materials" in e):
+        raise SceneError(f"{path}: give exactly one of `material` (one for all plies) or "
+                         f"`materials` (a list, one per ply)")
+    k = e["angles"].shape[0]
+    if "materials" in e and len(e["materials"]) != k:
+        raise SceneError(f"{path}.materials: {len(e['materials'])} materials for {k} plies; give one "
+                         f"per ply (the length of `angles`)")
+
+
+def _section(path, shape, e, p, s, ctx):
+    if shape == "box":
+        missing = [w for w in BOX_WALLS if w not in e.get("walls", {})]
+        if missing and "laminate" not in e:
+            raise SceneError(f"{path}: no laminate for the {', '.join(missing)} wall(s); give "
+                             f"`laminate` (all walls) or `walls = {{ top = .., right = .., "
+                             f"bottom = .., left = .. }}`")
+    elif shape in ("I", "channel"):
+        missing = [w for w in ("flange", "web") if w not in e]
+        if missing and "laminate" not in e:
+            raise SceneError(f"{path}: no laminate for the {' and '.join(missing)}; give "
+                             f"`laminate` (all walls) or both `flange` and `web`")
+    elif shape == "polygon":
+        pts, closed = e["points"], e.get("closed", False)
+        if closed and len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+            pts = pts[:-1]  # a repeated closing point (dropped by sections.polygon)
+        n_pts = pts.shape[0]
+        n_walls = n_pts if closed else n_pts - 1
+        if n_pts < (3 if closed else 2):
+            raise SceneError(f"{path}.points: a {'closed' if closed else 'open'} polygon needs at "
+                             f"least {3 if closed else 2} points, got {n_pts}")
+        if isinstance(e["laminates"], tuple) and len(e["laminates"]) != n_walls:
+            raise SceneError(f"{path}.laminates: {len(e['laminates'])} laminates for {n_walls} walls; "
+                             f"give one name (all walls) or one per wall")
+    elif shape == "rectangle":
+        kind = ctx.struct["materials"][e["material"]]["kind"]
+        if kind != "isotropic":
+            raise SceneError(f'{path}.material: a rectangle needs an isotropic material; '
+                             f'{quote(e["material"])} is kind = {quote(kind)}')
+    elif shape == "matrix":
+        if ("stiffness" in e) == ("classical" in e):
+            names = ", ".join(k + " = .." for k in ("EA", "GA2", "GA3", "GJ", "EI2", "EI3"))
+            raise SceneError(f"{path}: give exactly one of `stiffness` (9x9) or `classical = {{ "
+                             f"{names} }}`")
+        if "stiffness" in e:
+            D = e["stiffness"]
+            if not np.allclose(D, D.T, rtol=1e-10, atol=1e-12 * np.abs(D).max()):
+                _symmetric(f"{path}.stiffness", D, "stiffness", 0.0)
+
+
+def _beam(path, variant, e, p, s, ctx):
+    name, elements, points = e["name"], e["elements"], e["points"]
+    if not name or ":" in name or name == "ground":
+        raise SceneError(f'{path}.name: {quote(name)} is not valid; a beam name must be non-empty, '
+                         f'without ":", and not "ground"')
+    if name in ctx.beam_nodes:
+        raise SceneError(f"{path}.name: {quote(name)} is already the name of another beam")
+    if "arc" in e:
+        arc = e["arc"]
+        if points.shape[0] != 1:
+            raise SceneError(f"{path}.points: with `arc`, give only the start point "
+                             f"(points = [[x, y, z]]), got {points.shape[0]} points")
+        if float(arc["angle"]) == 0.0:
+            raise SceneError(f"{path}.arc.angle: the arc angle (degrees) must be nonzero")
+        axis = arc.get("axis", np.array([0.0, 0.0, 1.0]))
+        r = points[0] - arc["center"]
+        if np.linalg.norm(np.cross(r, axis / np.linalg.norm(axis))) == 0.0:
+            raise SceneError(f"{path}.arc.center: the start point {points[0].tolist()} lies on the "
+                             f"arc axis through the center; the arc radius must be > 0")
+        tangent = np.cross(axis, r)
+    else:
+        if points.shape[0] < 2:
+            raise SceneError(f"{path}.points: a polyline needs at least two points (or give "
+                             f"`arc = {{ center = [..], angle = .. }}` with the start point)")
+        seg = np.diff(points, axis=0)
+        lengths = np.linalg.norm(seg, axis=1)
+        if np.any(lengths == 0):
+            k = int(np.argmin(lengths))
+            raise SceneError(f"{path}.points: points {k} and {k + 1} coincide; every segment needs "
+                             f"a positive length")
+        k = _model.turn_back_point(points)
+        if k is not None:
+            raise SceneError(f"{path}.points: the polyline turns back on itself at point {k} (a "
+                             f"180° turn has no tangent); insert an intermediate point")
+        if elements < len(seg):
+            raise SceneError(f"{path}.elements: {elements} elements for {len(seg)} polyline "
+                             f"segments; need at least one element per segment")
+        tangent = seg[0]
+        # the split of the elements over the segments: structure, fixed here
+        s["segments"] = _model.segment_elements(lengths, elements)
+    if "e2" in e:
+        e2 = e["e2"]
+        t = tangent / np.linalg.norm(tangent)
+        if np.linalg.norm(e2 - np.dot(e2, t) * t) < 1e-8 * np.linalg.norm(e2):
+            raise SceneError(f"{path}.e2: {e2.tolist()} is parallel to the beam axis at the start; "
+                             f"choose a direction normal to the beam")
+    ctx.beam_nodes[name] = elements + 1
+
+
+def _joint(path, kind, e, p, s, ctx):
+    a, b = e["a"], e["b"]
+    if a == "ground" and b == "ground":
+        raise SceneError(f'{path}.b: a joint needs at least one node; both a and b are "ground"')
+    if a != "ground" and b != "ground" and resolve_node(a, ctx.beam_nodes) == resolve_node(b, ctx.beam_nodes):
+        raise SceneError(f"{path}.b: {quote(b)} is the same node as a = {quote(a)}")
+    if kind == "universal":
+        ax, ax2 = e["axis"], e["axis2"]
+        cos = abs(np.dot(ax, ax2)) / (np.linalg.norm(ax) * np.linalg.norm(ax2))
+        if cos > _JOINT_ORTHO_TOL:
+            raise SceneError(f"{path}.axis2: {ax2.tolist()} is not perpendicular to axis = "
+                             f"{ax.tolist()} (|cos| = {cos:.3g}); a universal joint's two axes must "
+                             f"be perpendicular")
+
+
+def _mass(path, variant, e, p, s, ctx):
+    if "inertia" in e:
+        J = e["inertia"]
+        _symmetric(f"{path}.inertia", J, "inertia tensor", 1e-12)
+        scale = max(float(np.max(np.abs(J))), np.finfo(float).tiny)
+        if np.min(np.linalg.eigvalsh(J)) < -1e-12 * scale:
+            raise SceneError(f"{path}.inertia: the inertia tensor must be positive semi-definite; its "
+                             f"eigenvalues are {np.linalg.eigvalsh(J).tolist()}")
+
+
+def _load(path, kind, e, p, s, ctx):
+    s.setdefault("follower", False)
+    if kind == "distributed_force" and s["follower"]:
+        raise SceneError(f"{path}.follower: a distributed_force is a dead load; follower = true "
+                         f"is not supported")
+
+
+_RELATIONS = {"laminates": _laminate, "sections": _section, "beams": _beam, "joints": _joint,
+              "masses": _mass, "loads": _load}
+
+
+def check_entry_relations(table: str, path: str, variant, values, params, struct, ctx) -> None:
+    """The checks of ``table`` that relate several keys of one entry (after each key's own check)."""
+    fn = _RELATIONS.get(table)
+    if fn is not None:
+        fn(path, variant, values, params, struct, ctx)
+
+
+# ----------------------------------------------------------------------------------------------
+# Time steps of a dynamic analysis
+# ----------------------------------------------------------------------------------------------
+
+
+def time_steps(t_end: float, dt: float) -> int:
+    """Number of time steps of a dynamic analysis, round(t_end / dt) (the solver's count,
+    :attr:`~beamjax.solvers.dynamic.DynamicSettings.n_steps`)."""
+    return _dynamic.DynamicSettings(t_end=t_end, dt=dt).n_steps
+
+
+def check_time_step(t_end: float, dt: float, every: int) -> int:
+    """Check ``dt`` (> 0 from its key) against ``t_end`` and ``[output] every``; the number of steps."""
+    if dt > t_end:
+        raise SceneError(f"analysis.dt: {dt!r} is not valid; need dt <= t_end = {t_end!r}")
+    n = time_steps(t_end, dt)
+    if n % every:
+        raise SceneError(f"output.every: {every} does not divide the {n} time steps (t_end / dt = "
+                         f"{t_end!r} / {dt!r}); the run would stop at t = {n // every * every * dt:.6g}. "
+                         f"Choose an `every` that divides {n}, or change dt")
+    return n

@@ -1,0 +1,496 @@
+"""The scene schema: every table and key of a scene, declared once.
+
+:data:`SCHEMA` is a tuple of :class:`Table`; each table holds :class:`Key` entries (or, for a table
+whose keys depend on one of its values, such as ``[sections.*] shape``, :class:`Variant` entries
+that list the keys of each choice). A key states its type, shape, unit, default, valid range or
+choices, whether it is a numeric input (a differentiable leaf of ``Scene.params``, settable by
+``Scene.set``) or structure (static), and one sentence of meaning.
+
+The parser (:mod:`beamjax.scene.parse`), the TOML writer (:mod:`beamjax.scene.toml`), the list of
+``Scene.set`` paths and the scene reference ``docs/scenes.md`` (:func:`markdown`, written by
+``python -m beamjax.scene``) all read this table. Adding a key is one entry here plus its use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+from .. import laminate as _laminate
+from .. import model as _model
+from .. import sections as _sections
+from ..solvers import dynamic as _dynamic
+from ..solvers import newton as _newton
+from ..solvers import static as _static
+
+__all__ = ["Key", "Variant", "Table", "SCHEMA", "TOP", "TYPES", "table", "markdown", "numeric_paths"]
+
+# The value types of a key. Each has one checker in beamjax.scene.checks and the words below.
+TYPES = {
+    "string": "string",
+    "choice": "string, one of the choices",
+    "bool": "boolean",
+    "int": "integer",
+    "number": "number",
+    "array": "array of numbers",
+    "vector": "nonzero 3-vector",
+    "history": "table of rows [t, value] with t strictly increasing",
+    "per_ply": "one number, or a list with one number per ply",
+    "ref": "name of a defined entry",
+    "refs": "list of names of defined entries",
+    "ref_or_refs": "one name, or a list of names",
+    "node": "node reference",
+    "node_or_ground": 'node reference or "ground"',
+    "dofs": '"all", or a list of dof names',
+    "table": "inline table",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    """One key of a table.
+
+    Attributes:
+        name: the TOML key.
+        type: one of :data:`TYPES`.
+        doc: one sentence of meaning.
+        unit: unit (any consistent set of units; SI in the examples), "" when none applies.
+        shape: shape of a numeric value (``()`` a scalar; None an entry of any length >= 1); a
+            string entry names the length (e.g. ``"plies"``).
+        default: the value used when the key is absent (documentation text when it is not a plain
+            value); None when there is none.
+        choices: valid strings of a ``choice`` key (or of the elements of a ``dofs`` list).
+        lo, hi, lo_open: the valid range of a number (``lo < x`` when lo_open, else ``lo <= x``).
+        numeric: a numeric input (a leaf of ``Scene.params``); otherwise structure.
+        ref: the table a ``ref`` / ``refs`` / ``ref_or_refs`` name refers to.
+        table: the keys of an inline ``table``.
+        needs: the reason given when the key is required but missing (``{kind}``: the variant).
+        refused: the message when the key belongs to another variant (``{kind}``, ``{kinds}``).
+        unique: a list whose elements must differ from each other.
+    """
+
+    name: str
+    type: str
+    doc: str
+    unit: str = ""
+    shape: Any = ()
+    default: Any = None
+    choices: tuple = ()
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    numeric: bool = False
+    ref: str = ""
+    table: "Table | None" = None
+    needs: str = ""
+    refused: str = ""
+    unique: bool = False
+
+    def __post_init__(self):
+        assert self.type in TYPES, self.type
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """The keys of one choice of a table's tag key (e.g. the keys of ``shape = "box"``)."""
+
+    name: str
+    doc: str
+    keys: tuple
+    required: tuple = ()
+
+    def key(self, name: str) -> Key:
+        return next(k for k in self.keys if k.name == name)
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """A table of a scene.
+
+    Attributes:
+        name: the top-level key (``"materials"``), or the key of an inline table.
+        form: ``"named"`` (``[materials.<name>]``, a table of tables), ``"list"`` (``[[beams]]``),
+            ``"single"`` (``[gravity]``), ``"inline"`` (``arc = { ... }``) or ``"top"`` (the
+            top-level keys).
+        doc: what the table is (a few sentences).
+        keys: the keys (when the table has no variants).
+        required: names of required keys.
+        tag: the key whose value selects a variant (``"kind"``, ``"shape"``).
+        tag_doc: the meaning of the tag key.
+        tag_default: the variant when the tag key is absent (None: the tag is required).
+        variants: the keys of each value of the tag.
+        refuse: the message for a key of another variant (``{kind}``, ``{key}``, ``{kinds}``);
+            "" gives the unknown-key message.
+        example: a short TOML example.
+    """
+
+    name: str
+    form: str
+    doc: str
+    keys: tuple = ()
+    required: tuple = ()
+    tag: str = ""
+    tag_doc: str = ""
+    tag_default: str | None = None
+    variants: tuple = ()
+    refuse: str = ""
+    example: str = ""
+
+    @property
+    def choices(self) -> tuple:
+        return tuple(v.name for v in self.variants)
+
+    def variant(self, name: str) -> Variant:
+        return next(v for v in self.variants if v.name == name)
+
+    def tag_key(self) -> Key:
+        """The tag as a ``choice`` key."""
+        return Key(self.tag, "choice", self.tag_doc, choices=self.choices, default=self.tag_default)
+
+    def keys_of(self, variant: str | None = None) -> tuple:
+        """The keys valid in an entry (of ``variant``, with the tag key first)."""
+        if not self.variants:
+            return self.keys
+        return (self.tag_key(),) + self.variant(variant).keys
+
+    def required_of(self, variant: str | None = None) -> tuple:
+        return self.variant(variant).required if self.variants else self.required
+
+    def all_keys(self) -> dict:
+        """Name -> Key over all variants (first declaration of a name)."""
+        out = {}
+        for k in self.keys + tuple(k for v in self.variants for k in v.keys):
+            out.setdefault(k.name, k)
+        return out
+
+
+def _default(settings, name):
+    return settings.__dataclass_fields__[name].default
+
+
+# ----------------------------------------------------------------------------------------------
+# Keys shared by several tables or variants
+# ----------------------------------------------------------------------------------------------
+
+_LENGTH = dict(type="number", unit="m", numeric=True, lo=0.0, lo_open=True)
+_POSITIVE = dict(lo=0.0, lo_open=True)
+_NONNEG = dict(lo=0.0)
+_PA = dict(type="number", unit="Pa", numeric=True)  # ranges checked when the material is built
+
+_WIDTH = Key("width", doc="Width of the section along E2 (midline dimension of a thin-walled section).",
+             **_LENGTH)
+_HEIGHT = Key("height", doc="Height of the section along E3 (midline dimension of a thin-walled section).",
+              **_LENGTH)
+_LAMINATE_ALL = Key("laminate", "ref", "The laminate of every wall (walls named by other keys of the "
+                    "section override it).", ref="laminates")
+_THIN = (
+    Key("torsion", "choice", "Section theory of torsion and warping: free contour warping with a "
+        'constant shear flow ("flow"), St-Venant warping of one closed cell ("warping"), or the '
+        'rigid unwarped section ("paper").', choices=_sections.TORSION_OPTIONS, default="flow"),
+    Key("hoop", "choice", 'Wall hoop assumption: N_ss = 0 ("Nss") or N_ss = M_ss = 0 ("Nss_Mss").',
+        choices=_laminate.HOOP_OPTIONS, default="Nss"),
+    Key("shear", "choice", 'Transverse shear of the walls: A^H55 ("AH55") or A^H55 - A^H45^2 / '
+        'A^H44 with N_sn = 0 ("Nsn").', choices=_laminate.SHEAR_OPTIONS, default="AH55"),
+    Key("shear_correction", "number", "Transverse shear correction factor k of the walls (A^H = k "
+        "sum of Q_k t_k); absent, the parabolic shear distribution is used.", default="parabolic",
+        **_POSITIVE),
+)
+
+_CLASSICAL = Table("classical", "inline", "The six classical stiffnesses; the 9x9 stiffness is "
+                   "diag(EA, EI2, EI3, GA2, GA3, GJ, 0, 0, 0).", keys=(
+                       Key("EA", "number", "Axial stiffness.", unit="N", numeric=True, **_NONNEG),
+                       Key("GA2", "number", "Shear stiffness along E2.", unit="N", numeric=True, **_NONNEG),
+                       Key("GA3", "number", "Shear stiffness along E3.", unit="N", numeric=True, **_NONNEG),
+                       Key("GJ", "number", "Torsional stiffness.", unit="N m^2", numeric=True, **_NONNEG),
+                       Key("EI2", "number", "Bending stiffness about E2 (the kappa_2 entry).", unit="N m^2",
+                           numeric=True, **_NONNEG),
+                       Key("EI3", "number", "Bending stiffness about E3 (the kappa_3 entry).", unit="N m^2",
+                           numeric=True, **_NONNEG)),
+                   required=("EA", "GA2", "GA3", "GJ", "EI2", "EI3"))
+
+BOX_WALLS = ("top", "right", "bottom", "left")
+_WALLS = Table("walls", "inline", "Laminates of single walls of a box; walls not named take "
+               "`laminate`.", keys=(
+                   Key("top", "ref", "Laminate of the top wall (xi3 = +height/2).", ref="laminates"),
+                   Key("right", "ref", "Laminate of the right wall (xi2 = +width/2).", ref="laminates"),
+                   Key("bottom", "ref", "Laminate of the bottom wall (xi3 = -height/2).", ref="laminates"),
+                   Key("left", "ref", "Laminate of the left wall (xi2 = -width/2).", ref="laminates")))
+
+_ARC = Table("arc", "inline", "A circular arc from the beam's single start point.", keys=(
+    Key("center", "array", "Centre of the arc.", unit="m", shape=(3,), numeric=True),
+    Key("angle", "number", "Angle swept by the arc, right-handed about `axis`; nonzero.", unit="deg",
+        numeric=True),
+    Key("axis", "vector", "Axis of the arc's plane.", shape=(3,), default=[0.0, 0.0, 1.0], numeric=True)),
+    required=("center", "angle"))
+
+_ANGLE = Table("angle", "inline", "The prescribed rotation of a driven hinge.", keys=(
+    Key("history", "history", "Angle of b relative to a about the axis against time, piecewise "
+        "linear (radians).", unit="s, rad", shape=(None, 2), numeric=True),),
+    required=("history",))
+
+_HISTORY = Key("history", "history", "Load factor against time (dynamic) or against the load factor "
+               "(static), piecewise linear; the applied load is factor x value.", shape=(None, 2),
+               numeric=True, default="the factor equals the time (load factor)")
+
+# analysis
+_STATIC = _static.StaticSettings
+_DYNAMIC = _dynamic.DynamicSettings
+DEFAULT_MODES = 6
+_KIND_DOC = 'The analysis: "static" (load steps from 0 to 1), "dynamic" (generalized-alpha time ' \
+            'integration) or "modal" (natural frequencies and mode shapes).'
+_COMMON = (
+    Key("tolerance", "number", "Newton target of the relative residual ||r|| / (||f_ext|| + "
+        "||reactions|| + ||inertia||).", numeric=True,
+        default=f"{_default(_STATIC, 'tolerance')!r} (static, modal), "
+                f"{_default(_DYNAMIC, 'tolerance')!r} (dynamic)", **_POSITIVE),
+    Key("max_iterations", "int", "Newton iterations of a step before the step is cut.", lo=1,
+        default=f"{_default(_STATIC, 'max_iterations')} (static, modal), "
+                f"{_default(_DYNAMIC, 'max_iterations')} (dynamic)"),
+    Key("precision", "choice", 'Floating-point type of the numeric inputs ("float32" is accepted by '
+        '`beamjax check` but refused by `solve`).', choices=("float64", "float32"), default="float64"),
+    Key("quadrature", "choice", 'Integration of the element: one point ("reduced") or two points '
+        '("full").', choices=("reduced", "full"), default="reduced"),
+    Key("tangent", "choice", 'Element tangent stiffness: the closed form ("analytic") or forward-mode '
+        'differentiation of the residual ("jacfwd").', choices=("analytic", "jacfwd"),
+        default="analytic"),
+)
+_STEPS = Key("steps", "int", "Load steps from load factor 0 to 1 (static; the static state of a "
+             "modal analysis about it).", lo=1, default=_default(_STATIC, "steps"))
+_MAX_CUTS = Key("max_cuts", "int", "Consecutive halvings of a failing load or time step before the "
+                "run stops.", lo=0,
+                default=f"{_default(_STATIC, 'max_cuts')} (static, modal), "
+                        f"{_default(_DYNAMIC, 'max_cuts')} (dynamic)")
+_LUMPED = Key("lumped_mass", "bool", "Lumped (true) or consistent (false) translational mass.",
+              default=False)
+
+# joints
+_JOINT_A = Key("a", "node_or_ground", 'The first node ("ground": the ground).')
+_JOINT_B = Key("b", "node_or_ground", 'The second node (not the same node as a; a and b not both '
+               '"ground").')
+_AXIS = Key("axis", "vector", "The joint axis in the global frame at t = 0 (of a universal joint: its "
+            "axis on a).", shape=(3,), numeric=True,
+            needs="a {kind} joint needs its axis, a 3-vector in the global frame at t = 0")
+_AXIS2 = Key("axis2", "vector", "The universal joint's axis on b, perpendicular to `axis`.",
+             shape=(3,), numeric=True,
+             needs="a universal joint needs axis2, its axis on b, perpendicular to axis")
+_JOINT_ANGLE = Key("angle", "table", "Drive the hinge: its angle against time.", table=_ANGLE,
+                   needs="a driven_hinge needs angle = { history = [[t, radians], ...] }",
+                   refused='only a "hinge" (or "driven_hinge") can be driven by an angle history; '
+                           'this joint is a {kind_q}')
+
+# ----------------------------------------------------------------------------------------------
+# The tables
+# ----------------------------------------------------------------------------------------------
+
+TOP = Table("", "top", "Top-level keys.", keys=(
+    Key("title", "string", "A title, shown by `beamjax check` and stored in results files."),))
+
+SCHEMA = (
+    Table("materials", "named", "Materials by name: orthotropic plies (\"lamina\") or isotropic "
+          "materials.", tag="kind", tag_doc="Material model.", variants=(
+              Variant("lamina", "An orthotropic ply, in its principal axes (1 along the fibres).", keys=(
+                  Key("E1", doc="Young's modulus along the fibres.", **_PA),
+                  Key("E2", doc="Young's modulus across the fibres.", **_PA),
+                  Key("G12", doc="In-plane shear modulus.", **_PA),
+                  Key("nu12", "number", "Major Poisson ratio (|nu12| < sqrt(E1/E2)).", numeric=True),
+                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True),
+                  Key("G13", doc="Transverse shear modulus in the 1-3 plane.", default="G12",
+                      **_PA),
+                  Key("G23", doc="Transverse shear modulus in the 2-3 plane.", default="G13",
+                      **_PA)),
+                  required=("E1", "E2", "G12", "nu12", "density")),
+              Variant("isotropic", "An isotropic material (G = E / (2 (1 + nu))).", keys=(
+                  Key("E", doc="Young's modulus.", **_PA),
+                  Key("nu", "number", "Poisson ratio (-1 < nu < 0.5).", numeric=True),
+                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True)),
+                  required=("E", "nu", "density"))),
+          example='[materials.eglass]\nkind = "lamina"\nE1 = 53.78e9\nE2 = 17.93e9\nG12 = 8.96e9\n'
+                  'G23 = 3.45e9\nnu12 = 0.25\ndensity = 1968.9\n\n[materials.steel]\n'
+                  'kind = "isotropic"\nE = 2.1e11\nnu = 0.3\ndensity = 7850.0'),
+    Table("laminates", "named", "Laminates by name: a stack of plies, the first on the inner face "
+          "(n = -e/2) of the wall. Give exactly one of `material` and `materials`.", keys=(
+              Key("material", "ref", "The material of every ply.", ref="materials"),
+              Key("materials", "refs", "The material of each ply (as many as `angles`).", ref="materials"),
+              Key("angles", "array", "Ply angles, inner face first.", unit="deg", shape=(None,),
+                  numeric=True),
+              Key("thickness", "per_ply", "Ply thickness: one for all plies or one per ply (> 0).",
+                  unit="m", shape="plies", numeric=True)),
+          required=("angles", "thickness"),
+          example='[laminates.skin]\nmaterial = "eglass"\nangles = [45, -45, -45, 45]\n'
+                  'thickness = 0.025'),
+    Table("sections", "named", "Cross-sections by name. The thin-walled shapes (box, tube, I, channel, "
+          "polygon) are built from laminates on their midline; rectangle is a solid isotropic "
+          "section; matrix gives the stiffness and inertia directly.", tag="shape",
+          tag_doc="The kind of section.", variants=(
+              Variant("box", "A closed rectangular box (one cell) of four walls.", keys=(
+                  _WIDTH, _HEIGHT, _LAMINATE_ALL,
+                  Key("walls", "table", "Laminates of single walls.", table=_WALLS)) + _THIN,
+                  required=("width", "height")),
+              Variant("tube", "A circular tube, approximated by a regular polygon of flat walls.", keys=(
+                  Key("radius", doc="Midline radius.", **_LENGTH),
+                  Key("laminate", "ref", "The laminate of the wall.", ref="laminates"),
+                  Key("n_sides", "int", "Number of flat walls.", lo=3, default=64)) + _THIN,
+                  required=("radius", "laminate")),
+              Variant("I", "An open I-section: two flanges of `width` and a web of `height`.", keys=(
+                  _WIDTH, _HEIGHT, _LAMINATE_ALL,
+                  Key("flange", "ref", "Laminate of both flanges.", ref="laminates"),
+                  Key("web", "ref", "Laminate of the web.", ref="laminates")) + _THIN,
+                  required=("width", "height")),
+              Variant("channel", "An open channel (C) section: two flanges of `width` and a web of "
+                      "`height`.", keys=(
+                  _WIDTH, _HEIGHT, _LAMINATE_ALL,
+                  Key("flange", "ref", "Laminate of both flanges.", ref="laminates"),
+                  Key("web", "ref", "Laminate of the web.", ref="laminates")) + _THIN,
+                  required=("width", "height")),
+              Variant("polygon", "Flat walls between consecutive midline points.", keys=(
+                  Key("points", "array", "Midline points [xi2, xi3] of the walls.", unit="m",
+                      shape=(None, 2), numeric=True),
+                  Key("laminates", "ref_or_refs", "One laminate for all walls or one per wall.",
+                      ref="laminates"),
+                  Key("closed", "bool", "The last point connects to the first (a repeated closing "
+                      "point is dropped).", default=False)) + _THIN,
+                  required=("points", "laminates")),
+              Variant("rectangle", "A solid isotropic rectangle.", keys=(
+                  _WIDTH, _HEIGHT,
+                  Key("material", "ref", "An isotropic material.", ref="materials"),
+                  Key("solid_torsion", "choice", 'Torsional stiffness: G I_p of the unwarped section '
+                      '("polar") or G J of St-Venant torsion ("saint_venant").',
+                      choices=_sections.SOLID_TORSION_OPTIONS, default="polar")),
+                  required=("width", "height", "material")),
+              Variant("matrix", "Stiffness and inertia given directly; exactly one of `stiffness` and "
+                      "`classical`.", keys=(
+                  Key("stiffness", "array", "The 9x9 section stiffness in the strain order of the "
+                      "formulation; symmetric.", shape=(9, 9), numeric=True),
+                  Key("classical", "table", "Classical stiffnesses instead of `stiffness`.",
+                      table=_CLASSICAL),
+                  Key("mass", "number", "Mass per unit length.", unit="kg/m", default=0.0, numeric=True,
+                      **_NONNEG),
+                  Key("inertia", "array", "Section inertia J per unit length.", unit="kg m",
+                      shape=(3, 3), default="zeros", numeric=True)))),
+          example='[sections.box]\nshape = "box"\nwidth = 1.0\nheight = 1.0\nlaminate = "skin"\n'
+                  'torsion = "flow"\n\n[sections.given]\nshape = "matrix"\n'
+                  'classical = { EA = 1e9, GA2 = 4e8, GA3 = 4e8, GJ = 2e8, EI2 = 3e8, EI3 = 3e8 }\n'
+                  'mass = 10.0'),
+    Table("beams", "list", "Beams: a polyline through `points` (or an arc), meshed with `elements` "
+          "two-node elements spread over the segments by length. A scene needs at least one.", keys=(
+              Key("name", "string", 'Unique name, non-empty, without ":" and not "ground".'),
+              Key("points", "array", "Polyline points, start first; with `arc`, only the start point.",
+                  unit="m", shape=(None, 3), numeric=True),
+              Key("elements", "int", "Number of elements of the beam (at least one per segment).", lo=1),
+              Key("section", "ref", "The cross-section.", ref="sections"),
+              Key("arc", "table", "Make the beam a circular arc.", table=_ARC),
+              Key("e2", "vector", "Direction of the section axis E2 at the start (not along the beam).",
+                  shape=(3,), default="parallel transport of a default normal", numeric=True)),
+          required=("name", "points", "elements", "section"),
+          example='[[beams]]\nname = "upper"\npoints = [[0, 0, 0], [10, 0, 0]]\nelements = 16\n'
+                  'section = "box"\ne2 = [0, 1, 0]\n\n[[beams]]\nname = "bend"\npoints = [[10, 0, 0]]\n'
+                  'arc = { center = [10, 5, 0], angle = 45 }\nelements = 8\nsection = "box"'),
+    Table("supports", "list", "Rigid supports of single nodes to the ground.", keys=(
+        Key("at", "node", "The supported node."),
+        Key("fix", "dofs", "The fixed degrees of freedom.", choices=_model.DOF_NAMES, unique=True),
+        Key("values", "array", "Prescribed values of the fixed dofs (in the order of `fix`), applied "
+            "as load factor x value.", shape="fixed dofs", default="zeros", numeric=True)),
+        required=("at", "fix"),
+        example='[[supports]]\nat = "upper:start"\nfix = "all"\n\n[[supports]]\nat = "bend:-1"\n'
+                'fix = ["ux", "uy", "uz"]\nvalues = [0.0, 0.0, 0.01]'),
+    Table("joints", "list", "Joints between two nodes, or a node and the ground, enforced by an "
+          "augmented Lagrangian. With b = \"ground\" the joint is stored with the node as b (a "
+          "universal joint's axes and a driven hinge's angle change with it, so it means the same).",
+          tag="kind", tag_doc="The kind of joint.",
+          refuse="a {kind} joint has no {key}; `{key}` is for {kinds}",
+          variants=tuple(Variant(kind, doc, keys=(_JOINT_A, _JOINT_B) + extra, required=("a", "b") + req)
+                         for kind, doc, extra, req in (
+              ("hinge", "Relative rotation only about the axis; with `angle` a driven hinge.",
+               (_AXIS, _JOINT_ANGLE), ("axis",)),
+              ("spherical", "Positions coincide (or keep their reference offset); rotations free.",
+               (), ()),
+              ("weld", "Positions and rotations tied.", (), ()),
+              ("prismatic", "Sliding along the axis (fixed in a); no relative rotation.", (_AXIS,),
+               ("axis",)),
+              ("universal", "Rotation about `axis` (on a) and `axis2` (on b) only.", (_AXIS, _AXIS2),
+               ("axis", "axis2")),
+              ("driven_hinge", "A hinge whose angle follows `angle.history`.", (_AXIS, _JOINT_ANGLE),
+               ("axis", "angle")))),
+          example='[[joints]]\nkind = "hinge"\na = "ground"\nb = "upper:start"\naxis = [0, 1, 0]\n\n'
+                  '[[joints]]\nkind = "hinge"\na = "upper:end"\nb = "lower:start"\naxis = [0, 1, 0]\n'
+                  'angle = { history = [[0.0, 0.0], [1.0, 0.5]] }'),
+    Table("masses", "list", "Rigid bodies at nodes: they enter the mass matrix, the kinetic energy and "
+          "gravity.", keys=(
+              Key("at", "node", "The node of the body."),
+              Key("mass", "number", "Mass.", unit="kg", numeric=True, **_NONNEG),
+              Key("inertia", "array", "Inertia tensor about the node in the global frame at t = 0; "
+                  "symmetric positive semi-definite.", unit="kg m^2", shape=(3, 3),
+                  default="zeros (a point mass)", numeric=True)),
+          required=("at", "mass"),
+          example='[[masses]]\nat = "upper:end"\nmass = 5.0\ninertia = [[1, 0, 0], [0, 2, 0], [0, 0, 3]]'),
+    Table("loads", "list", "Loads, scaled by the load factor (static) or by `history`.", tag="kind",
+          tag_doc="The kind of load.", variants=(
+              Variant("force", "A force at a node.", keys=(
+                  Key("at", "node", "The loaded node."),
+                  Key("value", "array", "The force.", unit="N", shape=(3,), numeric=True),
+                  Key("follower", "bool", "The force turns with the node (true) or keeps its global "
+                      "direction (false).", default=False),
+                  _HISTORY), required=("at", "value")),
+              Variant("moment", "A moment at a node.", keys=(
+                  Key("at", "node", "The loaded node."),
+                  Key("value", "array", "The moment.", unit="N m", shape=(3,), numeric=True),
+                  Key("follower", "bool", "The moment turns with the node (true) or keeps its global "
+                      "direction (false).", default=False),
+                  _HISTORY), required=("at", "value")),
+              Variant("distributed_force", "A dead force per unit length along a whole beam.", keys=(
+                  Key("beam", "ref", "The loaded beam.", ref="beams"),
+                  Key("value", "array", "The force per unit length.", unit="N/m", shape=(3,),
+                      numeric=True),
+                  Key("follower", "bool", "Must be false: a distributed force is a dead load.",
+                      default=False),
+                  _HISTORY), required=("beam", "value"))),
+          example='[[loads]]\nkind = "force"\nat = "upper:end"\nvalue = [0, 0, -1000.0]\n'
+                  'history = [[0.0, 0.0], [1.0, 1.0]]\n\n[[loads]]\nkind = "distributed_force"\n'
+                  'beam = "upper"\nvalue = [0, 0, -5.0]'),
+    Table("gravity", "single", "Gravity on the beams and the point masses; absent, no gravity.", keys=(
+        Key("g", "array", "Acceleration of gravity.", unit="m/s^2", shape=(3,), numeric=True),),
+        required=("g",), example="[gravity]\ng = [0, 0, -9.81]"),
+    Table("analysis", "single", "The analysis and its solver options; absent, a static analysis with "
+          "the solver's defaults.", tag="kind", tag_doc=_KIND_DOC, tag_default="static", variants=(
+              Variant("static", "Load steps from load factor 0 to 1.", keys=_COMMON + (_STEPS, _MAX_CUTS)),
+              Variant("dynamic", "Time integration from rest at t = 0 to t_end in round(t_end / dt) "
+                      "steps of dt.", keys=_COMMON + (
+                  Key("t_end", "number", "End time; structure (it fixes the number of steps).", unit="s",
+                      needs="a dynamic analysis needs t_end and dt", **_POSITIVE),
+                  Key("dt", "number", "Time step (dt <= t_end).", unit="s", numeric=True,
+                      needs="a dynamic analysis needs t_end and dt", **_POSITIVE),
+                  Key("rho_inf", "number", "Spectral radius at infinite frequency of generalized-alpha "
+                      "(numerical damping of the highest frequencies).", numeric=True,
+                      default=_default(_DYNAMIC, "rho_inf"), lo=0.0, hi=1.0),
+                  Key("iteration_matrix", "choice", 'Newton iteration matrix: complete ("full") or '
+                      'without C_t, K_lambda and the inertia part of K_t ("paper"); the converged '
+                      'steps are the same.', choices=_dynamic.ITERATION_MATRICES,
+                      default=_default(_DYNAMIC, "iteration_matrix")),
+                  Key("newton", "choice", 'Newton method: a factored iteration matrix kept while it '
+                      'converges ("modified") or factored at every iteration ("full").',
+                      choices=_newton.NEWTON_METHODS, default=_default(_DYNAMIC, "newton")),
+                  _LUMPED, _MAX_CUTS), required=("t_end", "dt")),
+              Variant("modal", "Natural frequencies and mass-normalised mode shapes.", keys=_COMMON + (
+                  Key("modes", "int", "Number of modes.", lo=1, default=DEFAULT_MODES),
+                  Key("about", "choice", 'Modes about the reference state at load factor 0 '
+                      '("undeformed") or about the static equilibrium at load factor 1 ("static").',
+                      choices=("undeformed", "static"), default="undeformed"),
+                  _STEPS, _MAX_CUTS, _LUMPED))),
+          example='[analysis]\nkind = "dynamic"\nt_end = 2.0\ndt = 2.0e-3\nrho_inf = 0.9'),
+    Table("output", "single", "What is stored.", keys=(
+        Key("every", "int", "Store every n-th step (and the last one); in a dynamic analysis n must "
+            "divide the number of time steps.", lo=1, default=1),
+        Key("beams", "refs", "The beams whose states are stored.", ref="beams", default="all",
+            unique=True)),
+        example='[output]\nevery = 2\nbeams = ["upper"]'),
+)
+
+
+def table(name: str) -> Table:
+    """The table of ``SCHEMA`` named ``name``."""
+    return next(t for t in SCHEMA if t.name == name)
+
+
+def markdown() -> str:
+    return ""
