@@ -8,15 +8,14 @@ float64 default holds wherever beamjax is imported.
 The solvers' compiled programs (`solver_jit`: the time-step chunk, the initial state, the static
 load step, the modal solve; the gradient, optimisation-step and sweep programs of
 `beamjax.design`) are compiled with `SOLVER_OPTIONS`, per program, so that a user's
-other JAX code is not affected. Measured on the 2 x 16 bi-pendulum chunk (2-core host, compile /
-compiled 200-step run, `benchmarks/dynamics.py`):
+other JAX code is not affected. Both options shorten the compilation of the solver programs and
+leave their run time unchanged (`benchmarks/dynamics.py`, docs/performance.md):
 
-* ``xla_llvm_disable_expensive_passes``: LLVM's expensive passes cost ≈ 20 % of the compile time
-  and nothing measurable at run time (11.6 -> 9.3 s; step 402 -> 402 µs);
-* ``xla_cpu_use_fusion_emitters = False``: XLA:CPU's older elemental emitters instead of its MLIR
-  fusion emitters: 10.4–10.8 s -> 7.3–7.8 s, with the same run time within this host's noise
-  (0.17–0.24 ms per step both); the reverse-mode program of the transient gradient test
-  (tests/test_design_dynamic.py) compiles in 30.5 s instead of 40.0 s.
+* ``xla_llvm_disable_expensive_passes``: LLVM's expensive optimisation passes are skipped; they
+  take about a fifth of the compile time and gain nothing measurable at run time;
+* ``xla_cpu_use_fusion_emitters = False``: XLA:CPU's elemental emitters instead of its MLIR fusion
+  emitters, which compile the many small fused kernels of a time-step chunk more slowly for the
+  same run time.
 
 An option that the installed jaxlib does not know is left out (probed once, on first use, with a
 trivial program), so a newer or older jax only loses the speed-up.

@@ -5,10 +5,10 @@ matrices becomes a batched dot, which XLA:CPU compiles and launches as a kernel 
 which ends the fusion of the element-wise work around it. Written as sums of broadcast products
 over the contraction index, the same products fuse with their neighbours: fewer kernels (compile
 time) and fewer launches (run time). Values are the same to round-off (the order of the sum may
-differ). Use for contractions of a few terms only, and measure: in the joint kernels it cut the
-kernels of the 2 x 16 bi-pendulum's chunk program from 97 to 64; in the element residual and the
-rotation kernels the fused kernels grew more than their number fell (the chunk compiled in
-11.3-11.6 s instead of 9.4-10.0 s), so those keep their dots.
+differ). Use for contractions of a few terms only, and measure: the joint kernels use it (their
+chunk program has about a third fewer kernels); the element residual and the rotation kernels keep
+their dots, because there the fused kernels grow more than their number falls and the chunk
+compiles more slowly.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""The 2-node geometrically exact composite beam element (FORMULATION.md §4-§5, paper §5).
+"""The 2-node geometrically exact composite beam element (docs/formulation.md §4-§5, paper §5).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 Element data (one element; ``jax.vmap`` over a stack of them):
 
@@ -7,7 +9,7 @@ Element data (one element; ``jax.vmap`` over a stack of them):
   (orthonormal, right-handed; ``E_1`` along the beam axis). A straight element has the same triad
   at both nodes; a curved or twisted beam has different ones.
 * ``q_e`` (12,) = ``[u1, theta1, u2, theta2]``: total nodal displacements (length) and total
-  rotation vectors (rad), FORMULATION §0.
+  rotation vectors (rad), docs/formulation.md §0.
 * ``D`` (9, 9): section stiffness ``D_section`` (symmetric PSD) in strain order
   ``[eps, k2, k3, g2, g3, k1, chi2, chi3, chi23]`` (F21), units of ``S = D eps``.
 
@@ -21,8 +23,8 @@ locks in shear for slender elements).
 
 The strains are evaluated from the displacement and director *changes* (``e_i - E_i =
 (Lambda - I) E_i`` with the series-safe ``Lambda - I = c1 S + c2 S^2`` of
-:func:`beamjax.rotation.kinematics`) so that no O(1) terms cancel (FORMULATION §4, "Evaluate the
-strains without cancellation").
+:func:`beamjax.rotation.kinematics`) so that no O(1) terms cancel (docs/formulation.md §4,
+"Evaluation without cancellation").
 """
 
 from __future__ import annotations
@@ -457,7 +459,7 @@ def reference_translational_stiffness(X_e, E_e, D, quadrature="reduced"):
     At q = 0 the section forces vanish, so ``k_T = k_M`` (F26) and its ``u_a u_a`` block is
     ``ell sum_g w_g N_a'^2 H_0^T D H_0`` with ``H_0`` (9, 3) the ``delta x0'`` column of ``H``
     (F24): the diagonal costs one 9x9 quadratic form per Gauss point, not a 12x12 tangent (the
-    scaling of the augmented Lagrangian, FORMULATION §8, needs only this).
+    scaling of the augmented Lagrangian, docs/formulation.md §8, needs only this).
 
     Args:
         X_e (2, 3), E_e (2, 3, 3), D (9, 9): see the module docstring; quadrature as

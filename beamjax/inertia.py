@@ -1,4 +1,6 @@
-"""Inertia kernels: element mass, inertia forces, their tangents, point masses (FORMULATION §5).
+"""Inertia kernels: element mass, inertia forces, their tangents, point masses (docs/formulation.md §5).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 Pure per-node / per-element kernels; the model ``jax.vmap``s them over nodes and elements.
 
@@ -15,7 +17,7 @@ inertia tensor expressed in the **global reference basis**: for a material (sect
 (:func:`reference_inertia`). It is also the Euler-Lagrange force ``d/dt dK/d theta_dot - dK/d theta``
 of the kinetic energy ``K = 1/2 Omega^T J Omega`` (tested).
 
-Element discretisation (FORMULATION §5 [D]): translational mass consistent
+Element discretisation (docs/formulation.md §5): translational mass consistent
 ``M^uu_e = m ell/6 [[2, 1], [1, 2]] (x) I_3`` or lumped ``m ell/2 I``; rotational inertia lumped at
 the nodes, node ``j`` receiving ``ell/2 f_theta(J_j, theta_j, theta_dot_j, theta_ddot_j)`` with
 ``J_j = E_j J_mat E_j^T``. The pole is the mass centre, so there is no ``u``-``theta`` coupling.
@@ -163,8 +165,8 @@ def rotational_inertia_force(J, theta, theta_dot, theta_ddot):
 
 def _mv(A, x):
     """``A @ x`` for a 3x3 ``A`` as a product and a sum: under vmap and the jvp of the tangents
-    XLA fuses these with their neighbours, where batched dots are one kernel each (a 2 x 16
-    bi-pendulum step 5–7 % faster)."""
+    XLA fuses these with their neighbours, where batched dots are one kernel each (fewer kernels
+    per time step)."""
     return jnp.sum(A * x[..., None, :], axis=-1)
 
 

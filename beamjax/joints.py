@@ -1,13 +1,15 @@
-"""Joints as elements, imposed by the augmented Lagrangian (FORMULATION.md §8, paper §6.2 [P85]–[P91]).
+"""Joints as elements, imposed by the augmented Lagrangian (docs/formulation.md §8; paper §6.2, [P85]–[P91]).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 A joint connects node A and node B (or the ground and node B). It is a pure function of the two
 nodal states ``qA, qB`` (each (6,) = ``[u, theta]``: total displacement (length) and total rotation
-vector (rad), FORMULATION §0) and of the time ``t`` (driven joints). Everything that describes the
+vector (rad), docs/formulation.md §0) and of the time ``t`` (driven joints). Everything that describes the
 reference configuration (node positions, axes, frames, angle histories) is a field of the joint,
 set once at construction, so a joint is a pytree that ``jax.jit``, ``jax.vmap`` (also over a stack
 of joints of one type) and ``jax.grad`` pass through.
 
-Notation (FORMULATION §4, §8). ``Lambda = exp(skew(theta))``; a vector fixed in A is
+Notation (docs/formulation.md §4, §8). ``Lambda = exp(skew(theta))``; a vector fixed in A is
 ``a_A = Lambda_A a0``, one fixed in B is ``b_B = Lambda_B b0``, with ``a0, b0`` their global
 reference values. Variations go through ``delta w = T^T delta theta`` (F17), so that
 
@@ -37,7 +39,7 @@ Constraints (rows of Phi, in this order; ``r0 = XB - XA``):
   = sin(phi_act - phi(t))`` with ``b_{k,A} = Lambda_A b0_k``, ``phi(t)`` piecewise linear.
 
 The dot rows have spurious roots at relative rotations of pi (e.g. a hinge whose axis is flipped),
-harmless in practice (FORMULATION §8).
+harmless in practice (docs/formulation.md §8).
 
 A **grounded** joint (a support to the ground) has no node A: ``qA`` is ignored (it may be
 ``None``) and taken as zero, i.e. the ground point, axes and frame stay at their reference values,
@@ -241,7 +243,7 @@ def _assemble_hessian(AA, AB=None, BB=None, PA=None, PB=None):
 
 
 class AbstractJoint(eqx.Module):
-    """Interface of a joint element between node A (or the ground) and node B (FORMULATION §8).
+    """Interface of a joint element between node A (or the ground) and node B (docs/formulation.md §8).
 
     Class attributes: ``kind`` (str) and ``n_constraints`` (int, n_c <= 6). Fields: ``XA``, ``XB``
     (3,) reference positions (length), the reference data of the type, and the static flag
@@ -279,7 +281,7 @@ class AbstractJoint(eqx.Module):
         of their first derivatives. Equal to ``jax.hessian`` of ``w^T Phi`` to round-off (tested for
         every kind), at a fraction of the program of ``jax.jacfwd`` of ``B^T w``.
 
-        With ``w = k lambda + p Phi`` this is the "full" option of (F35) (FORMULATION §7): the
+        With ``w = k lambda + p Phi`` this is the "full" option of (F35) (docs/formulation.md §7): the
         geometric stiffness of the constraint forces, which the paper drops ([P87]: it assumes
         ``p B^T B >> d(k B^T lambda)/dq``). Symmetric. For a grounded joint the A rows/columns are
         zero.
@@ -729,7 +731,7 @@ def augmented_lagrangian_terms(joint, qA, qB, t, lam, k, p, full=False):
 
 
 def scaling(K_diag_mean_translational, m_node_mean=None, beta_prime=None):
-    """Scaling ``s`` of the augmented Lagrangian, used as ``k = p = s`` (FORMULATION §8).
+    """Scaling ``s`` of the augmented Lagrangian, used as ``k = p = s`` (docs/formulation.md §8).
 
     Rule: ``s`` is the mean ``|diag|`` of the unconstrained iteration matrix ``S_t`` over the
     translational DOFs, computed once at ``t0``. In statics ``S_t = K_t`` and

@@ -1,6 +1,7 @@
 """Classical lamination theory for one wall: Q-bar, A/B/D, A^H and the reduced 5x5 wall matrix C.
 
-FORMULATION.md §1–2, equations (F2)–(F9); laminate mass moments from §3.2.
+docs/formulation.md §1–2, equations (F2)–(F9); laminate mass moments from §3.2.
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 Conventions (used throughout this module):
 
@@ -377,7 +378,7 @@ def _reduced_wall_matrix(lam: Laminate, hoop: str, shear: str, shear_correction)
 
 @jax.jit
 def mass_moments(lam: Laminate):
-    """Laminate mass moments ``(mu0, mu1, mu2)`` (scalars), FORMULATION.md §3.2.
+    """Laminate mass moments ``(mu0, mu1, mu2)`` (scalars), docs/formulation.md §3.2.
 
     ``mu0 = sum rho_k t_k`` [mass/area], ``mu1 = 1/2 sum rho_k (n_k^2 - n_{k-1}^2)``,
     ``mu2 = 1/3 sum rho_k (n_k^3 - n_{k-1}^3)`` (about the mid-surface n = 0), evaluated as

@@ -21,9 +21,9 @@ Solver
     ``U`` block upper triangular) **without pivoting across pivot blocks** and with partial
     pivoting *inside* each pivot block. The pivot blocks are ``g = w`` consecutive blocks (``g = 1``
     for ``w <= 1``), so the factored matrix is block tridiagonal in blocks of ``g b``: on XLA:CPU a
-    scan step costs a few µs whatever its size, and for ``w = 2`` (beams with joints) half the
-    steps with a 3-block instead of a 5-block window is faster (2 x 16 bi-pendulum: factor + solve
-    238 -> 150 µs; 2 x 128: 1.6 -> 1.0 ms). Grouping a ``w = 1`` matrix too would speed a single
+    scan step costs a few µs whatever its size, so for ``w = 2`` (beams with joints) half the
+    steps with a 3-block instead of a 5-block window cost less (about 0.6 times the factor + solve
+    time of ungrouped blocks on the 2 x 16 and 2 x 128 bi-pendulums). Grouping a ``w = 1`` matrix too would speed a single
     solve about as much, but it quadruples the pivot-block arithmetic, which is what batched
     (vmapped) solves pay for. It is one
     ``lax.scan`` over block rows carrying the trailing ``w x w`` window of the Schur complement:
@@ -375,7 +375,7 @@ class BandFactors(eqx.Module):
     Fields (``n = n_blocks``):
         inv: (n, b, b) ``D_k^{-1}`` of the pivot blocks ``D_k = U_kk`` (from their LU with
             partial pivoting, ``D_k[perm] = L U``): the solves apply it as one product per block
-            row, where two triangular solves and a permutation were three kernels.
+            row, one kernel instead of two triangular solves and a permutation.
         lower: (n, w, b, b), ``lower[k, r] = L_{k+1+r, k} = S_{k+1+r, k} D_k^{-1}``.
         upper: (n, w, b, b), ``upper[k, r] = U_{k, k+1+r}``.
         min_pivot: () smallest ``|diag|`` of the U factors of the pivot blocks' LU.

@@ -1,4 +1,6 @@
-"""Ply materials: an isotropic solid and an orthotropic lamina (FORMULATION.md §1, (F1)).
+"""Ply materials: an isotropic solid and an orthotropic lamina (docs/formulation.md §1, (F1)).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 Both materials are :class:`equinox.Module` s whose fields are float64 JAX scalars, so they are
 differentiable leaves: ``jax.grad`` and ``jax.vmap`` over material constants work (build the
@@ -9,7 +11,7 @@ Validation (positive, finite moduli and density; the admissible Poisson ratio) r
 material inside ``jit``/``grad``/``vmap`` is allowed; a bad value raises :class:`ValueError` naming
 the field and the valid range.
 
-Index conventions (FORMULATION.md §0): the in-plane stiffness is in laminate order [1, 2, 6]
+Index conventions (docs/formulation.md §0): the in-plane stiffness is in laminate order [1, 2, 6]
 (fibre direction 1, transverse direction 2, in-plane shear 6); the transverse shear stiffness is
 ``[[Q44, Q45], [Q45, Q55]]`` with 4 = 2-3 (sn after rotation) and 5 = 1-3 (xn after rotation).
 Units: any consistent set (SI in the examples: Pa and kg/m^3).

@@ -1,4 +1,6 @@
-"""Finite rotations parametrized by the total rotation vector (FORMULATION.md §4, §7 (F36)).
+"""Finite rotations parametrized by the total rotation vector (docs/formulation.md §4, §7 (F36)).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 Every kernel acts on **one** rotation vector ``theta`` of shape (3,) (dimensionless, radians);
 use ``jax.vmap`` for a batch of shape (n, 3). All kernels are pure, work under ``jax.jit``,
@@ -13,7 +15,7 @@ With ``t2 = theta . theta`` and ``t = sqrt(t2)`` (Cardona & Geradin 1988):
 * ``T^{-1} = I + S/2 + c4 S^2`` (F16);
 * ``Xi(theta; v) = d(T v)/d theta`` (F18).
 
-Coefficients (FORMULATION §4 table; ``'`` is ``d/d t2``)::
+Coefficients (docs/formulation.md §4 table; ``'`` is ``d/d t2``)::
 
     c1 = sin t / t              c2 = (1 - cos t) / t2         c3 = (t - sin t) / t^3
     c4 = (1 - (t/2) cot(t/2)) / t2 = -c2' / c2
@@ -84,7 +86,7 @@ _SERIES = np.array(
     ],
     dtype=float,
 )
-# ... and of (c2'', c3'') (FORMULATION §4 extended: the inertia tangents of F30 need them)
+# ... and of (c2'', c3'') (docs/formulation.md §4; the inertia tangents of (F30) need them)
 _SERIES2 = np.array(
     [
         [
@@ -117,7 +119,7 @@ def _horner(table, x):
 
 
 def coefficients(t2):
-    """Rotation coefficients ``(c1, c2, c3, c4, c2', c3')`` of FORMULATION §4 at ``t2 = |theta|^2``.
+    """Rotation coefficients ``(c1, c2, c3, c4, c2', c3')`` of docs/formulation.md §4 at ``t2 = |theta|^2``.
 
     Args:
         t2: scalar (or any shape) ``theta . theta`` >= 0 (rad^2), ``t2 < (2 pi)^2`` for ``c4``.
@@ -155,7 +157,7 @@ _SKEW_INDEX = np.array([[6, 5, 1], [2, 6, 3], [4, 0, 6]])  # into [a0, a1, a2, -
 
 
 def skew(a):
-    """Skew-symmetric matrix ``skew(a) b = a x b`` (FORMULATION §0).
+    """Skew-symmetric matrix ``skew(a) b = a x b`` (docs/formulation.md §0).
 
     Args:
         a: (3,) vector.
@@ -177,7 +179,7 @@ def exp_map_minus_identity(theta):
     """``Lambda(theta) - I = c1 skew(theta) + c2 skew(theta)^2`` (F16), free of cancellation.
 
     Used for director changes ``e_i - E_i = (Lambda - I) E_i`` so that strains at small rotations
-    are evaluated without subtracting O(1) terms (FORMULATION §4).
+    are evaluated without subtracting O(1) terms (docs/formulation.md §4).
 
     Args:
         theta: (3,) total rotation vector (rad).
@@ -283,7 +285,7 @@ def tangent_derivative(theta, v, coeffs=None):
 
 
 def second_coefficients(t2, coeffs=None):
-    """``(c2'', c3'')``, the second derivatives in ``t2`` of ``c2`` and ``c3`` (FORMULATION §4).
+    """``(c2'', c3'')``, the second derivatives in ``t2`` of ``c2`` and ``c3`` (docs/formulation.md §4).
 
     From ``c1' = (c3 - c2)/2``, ``c2' = (c1 - 2 c2)/(2 t2)``, ``c3' = (c2 - 3 c3)/(2 t2)``:
     ``c2'' = (c1' - 4 c2')/(2 t2)`` and ``c3'' = (c2' - 5 c3')/(2 t2)``, used for

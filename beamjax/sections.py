@@ -1,10 +1,12 @@
-"""Cross-sections: the 9x9 section stiffness 𝔻 and the mass per unit length (FORMULATION.md §3).
+"""Cross-sections: the 9x9 section stiffness 𝔻 and the mass per unit length (docs/formulation.md §3).
+
+Equation labels (F#) and the paper's equation numbers [P#] refer to docs/formulation.md.
 
 A section turns wall laminates (or a solid material, or given numbers) into
 
 * ``stiffness()`` -> 𝔻, (9, 9), with ``S = 𝔻 ε`` in the paper's strain order
   ``ε = [ε, κ2, κ3, γ2, γ3, κ1, χ2, χ3, χ23]`` and forces ``S = [N, M2, M3, Q2, Q3, M1, P2, P3,
-  P23]`` (FORMULATION.md §0), **about the mass centre** (the pole of §3.2): the contour is shifted
+  P23]`` (docs/formulation.md §0), **about the mass centre** (the pole of §3.2): the contour is shifted
   so that ``∫ρ ξ dA = 0`` before 𝔻 is integrated;
 * ``mass()`` -> ``(m, J)``: mass per unit length and the (3, 3) inertia per unit length of (F15) in
   the material frame;
@@ -19,7 +21,7 @@ axis ``E1`` pointing at the viewer. By (F11) ``E_xx = ε + ξ3 κ2 + ξ2 κ3 + .
 * ``EI2 = 𝔻[1, 1] = ∫E ξ3² dA`` is the bending stiffness **about the E2 axis** (the ``κ2`` entry;
   bending in the ξ1-ξ3 plane, a beam deflecting along E3), and
 * ``EI3 = 𝔻[2, 2] = ∫E ξ2² dA`` is the bending stiffness **about the E3 axis** (``κ3``).
-* For a straight beam and small strains ``κ1 ≈ θ1'``, ``κ2 ≈ θ2'`` and ``κ3 ≈ -θ3'`` (FORMULATION.md
+* For a straight beam and small strains ``κ1 ≈ θ1'``, ``κ2 ≈ θ2'`` and ``κ3 ≈ -θ3'`` (docs/formulation.md
   §4), and ``γ2 ≈ u2' - θ3``, ``γ3 ≈ u3' + θ2``.
 
 Thin-walled contours and the ply convention
@@ -56,8 +58,8 @@ Section theories (``torsion=``)
 All integrals along a straight wall are polynomials of degree <= 4 in ``s`` and are evaluated by the
 exact 3-point Gauss-Legendre rule of (F13), vectorised over walls.
 
-Signs of the CAS and CUS couplings ([30]_4 box, flow theory, appendix of FORMULATION.md)
-------------------------------------------------------------------------------------------
+Signs of the CAS and CUS couplings ([30]_4 box, flow theory; numbers in docs/validation.md)
+-------------------------------------------------------------------------------------------
 With ply angles positive about the outward normal and ``s`` clockwise, a ``+θ`` wall has
 ``Ā16 > 0`` (a ``-θ`` wall ``Ā16 < 0``). A wall free of shear flow shears under its axial strain
 by ``γ_xs = -Ā16/Ā66 ε_xx`` along its own ``s``. A twist ``κ1 > 0`` gives ``γ_xs = r_n κ1`` with
@@ -497,7 +499,7 @@ class AbstractSection(eqx.Module):
 
 
 class ThinWalledSection(AbstractSection):
-    """Thin-walled section of W straight walls, each with its own laminate (FORMULATION.md §3).
+    """Thin-walled section of W straight walls, each with its own laminate (docs/formulation.md §3).
 
     Args:
         start: (W, 2) wall start points ``P^a_w`` (input coordinates, e.g. m; midline).
@@ -882,7 +884,7 @@ def _solid_strain_map(x2, x3) -> jax.Array:
 
 
 class RectangleSection(AbstractSection):
-    """Solid isotropic rectangle, centred on the pole (FORMULATION.md §3.2; verification shape).
+    """Solid isotropic rectangle, centred on the pole (docs/formulation.md §3.2; verification shape).
 
     Args:
         width: side along E2 (> 0).

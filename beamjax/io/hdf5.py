@@ -1,4 +1,4 @@
-"""The HDF5 results file (layout of ``shared/design/SCENES.md``), written incrementally.
+"""The HDF5 results file (layout in docs/scenes.md), written incrementally.
 
 Layout::
 
