@@ -1,4 +1,4 @@
-"""The ``beamjax`` command line (``shared/design/SCENES.md``)::
+"""The ``beamjax`` command line (scene files: docs/scenes.md)::
 
     beamjax run SCENE.toml [-o RESULTS.h5] [--plot OUT.png]  # solve; progress on stderr, summary
                                                             # on stdout; the plot after the run
@@ -24,8 +24,8 @@ Compiled programs are kept in JAX's persistent compilation cache (``~/.cache/bea
 ``BEAMJAX_CACHE_DIR`` moves it, ``BEAMJAX_CACHE_DIR=off`` disables it), so repeated runs of scenes
 of the same structure skip compilation.
 
-``run`` first prints, for every section of the scene, the 9x9 section stiffness 𝔻 (FORMULATION
-(F13)/(F14e)) about the mass centre, the mass m and inertia J per unit length (F15), the effective
+``run`` first prints, for every section of the scene, the 9x9 section stiffness 𝔻 ((F13)/(F14e)
+of docs/formulation.md) about the mass centre, the mass m and inertia J per unit length (F15), the effective
 stiffnesses (1/(𝔻_6^-1)_ii of the 6x6 linear block) and which linear couplings are present.
 """
 
