@@ -492,5 +492,167 @@ def table(name: str) -> Table:
     return next(t for t in SCHEMA if t.name == name)
 
 
-def markdown() -> str:
+def _path_of(t: Table) -> str:
+    return {"named": f"{t.name}.<name>", "list": f"{t.name}.<i>", "single": t.name}[t.form]
+
+
+def numeric_paths() -> tuple:
+    """Patterns of every key path that ``Scene.set`` accepts (``<name>``: an entry's name, ``<i>``:
+    the 0-based index of a list entry), in schema order."""
+    out = []
+
+    def walk(prefix, keys):
+        for k in keys:
+            if k.type == "table":
+                walk(f"{prefix}.{k.name}", k.table.keys)
+            elif k.numeric and f"{prefix}.{k.name}" not in out:
+                out.append(f"{prefix}.{k.name}")
+
+    for t in SCHEMA:
+        walk(_path_of(t), t.keys + tuple(k for v in t.variants for k in v.keys))
+    return tuple(out)
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _value_text(v) -> str:
+    if isinstance(v, bool):
+        return "`true`" if v else "`false`"
+    if isinstance(v, (int, float, list)):
+        return f"`{json.dumps(v)}`"
+    return str(v)
+
+
+def _valid_text(k: Key) -> str:
+    if k.type in ("choice", "dofs"):
+        return " | ".join(f'`"{c}"`' for c in k.choices)
+    if k.type in ("ref", "refs", "ref_or_refs"):
+        return f"names of `[{k.ref}.<name>]`" if k.ref != "beams" else "names of `[[beams]]`"
+    if k.type in ("node", "node_or_ground"):
+        return '`"<beam>:start"`, `"<beam>:end"`, `"<beam>:<index>"`' + (
+            ', `"ground"`' if k.type == "node_or_ground" else "")
+    if k.lo is not None:
+        if k.hi is not None:
+            return f"{k.lo:g} ≤ x ≤ {k.hi:g}"
+        return f"{'>' if k.lo_open else '≥'} {k.lo:g}"
     return ""
+
+
+def _shape_text(k: Key) -> str:
+    if k.type == "per_ply" or isinstance(k.shape, str):
+        return f"() or (n {k.shape},)" if k.type == "per_ply" else f"(n {k.shape},)"
+    if k.type in ("number", "array", "vector", "history"):
+        return "(" + ", ".join("n" if n is None else str(n) for n in k.shape) + (",)" if len(k.shape) == 1
+                                                                                 else ")")
+    return ""
+
+
+def _key_rows(keys, required, prefix="") -> list:
+    rows = []
+    for k in keys:
+        if k.type == "table":
+            rows.append(f"| `{prefix}{k.name}` | inline table | | | "
+                        f"{'required' if k.name in required else 'absent'} | see below | | {_cell(k.doc)} |")
+            rows += _key_rows(k.table.keys, k.table.required, f"{prefix}{k.name}.")
+            continue
+        if k.name in required:
+            default = "required"
+        elif k.default is None:
+            default = "absent"
+        else:
+            default = f'`"{k.default}"`' if k.type == "choice" else _value_text(k.default)
+        rows.append(f"| `{prefix}{k.name}` | {TYPES[k.type]} | {_shape_text(k)} | {k.unit} | "
+                    f"{_cell(default)} | {_cell(_valid_text(k))} | "
+                    f"{'numeric' if k.numeric else 'structure'} | {_cell(k.doc)} |")
+    return rows
+
+
+_HEAD = ["| key | type | shape | unit | default | valid values | input | meaning |",
+         "|---|---|---|---|---|---|---|---|"]
+
+_INTRO = """\
+# Scene reference
+
+<!-- Generated from beamjax/scene/schema.py by `python -m beamjax.scene > docs/scenes.md`;
+     tests/test_scene_schema.py fails when this file differs from the generated text. -->
+
+A *scene* describes one problem: materials, laminates, cross-sections, beams, supports, joints,
+point masses, loads, gravity, one analysis and what to store. It is a TOML file (or the same
+structure as a Python dict) read by `beamjax.load_scene`, which checks every value before anything
+is compiled; an invalid scene raises `SceneError` with a message that starts with the key path of
+the offending value and names the valid values (`beamjax check SCENE.toml` prints it).
+
+* **Units**: any consistent set (SI in the examples and below). Ply angles and arc angles are in
+  degrees; a driven hinge's angle history is in radians.
+* **Input**: a *numeric* key is a differentiable input: its value is a JAX array in `Scene.params`,
+  `scene.set("laminates.skin.angles", x)` replaces it (x may be a JAX tracer, so `jax.grad` and
+  `jax.vmap` flow through) and scenes that differ only in numeric inputs share one compiled
+  program. A *structure* key (names, choices, counts, flags) is static; changing it means a new
+  scene.
+* **Defaults**: "required" keys must be given; "absent" means the key has no default and is left
+  out (e.g. no `e2` for a beam); otherwise the value used when the key is not given.
+* **Node references** (`at`, `a`, `b`): `"<beam>:start"`, `"<beam>:end"` or `"<beam>:<index>"`,
+  where a beam with n nodes (`elements + 1`) has indices 0..n−1 from its start, or −n..−1 from its
+  end (`"upper:-1"` is `"upper:end"`).
+* **Names**: `[materials.<name>]`, `[laminates.<name>]` and `[sections.<name>]` are tables of
+  named entries; `[[beams]]`, `[[supports]]`, `[[joints]]`, `[[masses]]` and `[[loads]]` are lists
+  whose entries are addressed by their 0-based index (`loads.0.value`).
+* `scene.to_toml()` writes a scene back (with its current numeric values); loading the text gives
+  the same scene.
+"""
+
+
+def _table_section(t: Table) -> list:
+    header = {"named": f"[{t.name}.<name>]", "list": f"[[{t.name}]]", "single": f"[{t.name}]"}[t.form]
+    out = ["", f"## `{header}`", "", t.doc]
+    if t.example:
+        out += ["", "```toml", t.example, "```"]
+    if not t.variants:
+        out += [""] + _HEAD + _key_rows(t.keys, t.required)
+        return out
+    tag = t.tag_key()
+    default = f', default `"{t.tag_default}"`' if t.tag_default else ", required"
+    out += ["", f"`{t.tag}` (structure{default}): {t.tag_doc} One of "
+            + ", ".join(f'`"{v.name}"`' for v in t.variants) + "; the other keys depend on it."]
+    for v in t.variants:
+        out += ["", f"### `{tag.name} = \"{v.name}\"`", "", v.doc, ""] + _HEAD + _key_rows(v.keys, v.required)
+    return out
+
+
+def markdown() -> str:
+    """The scene reference (``docs/scenes.md``): every table and key of :data:`SCHEMA`."""
+    out = [_INTRO.rstrip("\n"), "", "## Top level", "", "Keys outside any table.", ""]
+    out += _HEAD + _key_rows(TOP.keys, TOP.required)
+    out += ["", "A table absent from a scene is empty: no entries, no gravity, a static analysis with "
+            "the solver's defaults, every step of every beam stored."]
+    for t in SCHEMA:
+        out += _table_section(t)
+    out += ["", "## Types", "", "| type | value |", "|---|---|"]
+    out += [f"| {TYPES[t]} | {_cell(_TYPE_EXAMPLES[t])} |" for t in TYPES]
+    out += ["", "## Numeric inputs", "",
+            "Every key path accepted by `Scene.set` and `Scene.get` (and `beamjax sweep --set`, "
+            "`beamjax optimize --vary`); `scene.numeric_paths()` lists those of one scene.", ""]
+    out += [f"* `{p}`" for p in numeric_paths()]
+    return "\n".join(out) + "\n"
+
+
+_TYPE_EXAMPLES = {
+    "string": '`"upper"`',
+    "choice": '`"flow"`',
+    "bool": "`true`, `false`",
+    "int": "`16`",
+    "number": "`1.0`, `53.78e9`",
+    "array": "`[45, -45, -45, 45]`, `[[0, 0, 0], [10, 0, 0]]`",
+    "vector": "`[0, 1, 0]`",
+    "history": "`[[0.0, 0.0], [1.0, 1.0]]`",
+    "per_ply": "`0.025`, `[0.01, 0.02, 0.01]`",
+    "ref": '`"skin"`',
+    "refs": '`["eglass", "steel", "eglass"]`',
+    "ref_or_refs": '`"skin"`, `["skin", "core", "skin"]`',
+    "node": '`"upper:end"`, `"upper:3"`, `"upper:-1"`',
+    "node_or_ground": '`"ground"`, `"upper:start"`',
+    "dofs": '`"all"`, `["ux", "uy", "uz"]`',
+    "table": "`{ center = [10, 5, 0], angle = 45 }`",
+}
