@@ -7,7 +7,7 @@
     beamjax plot RESULTS.h5 -o OUT.png       # tip displacements vs time / load factor, or modes
     beamjax sweep SCENE.toml --set PATH=VALUES [--set ...] -o SWEEP.h5   # many designs (vmap)
     beamjax optimize SCENE.toml --objective "minimize DATASET[INDEX]" --vary PATH[=LO:HI] ...
-                                            # -o OPTIMIZED.toml (optax L-BFGS, projected bounds)
+                                            # -o OPTIMIZED.toml [--starts K] (projected L-BFGS)
 
 ``--set`` values: ``start:stop:num`` (a linspace) or a JSON list (of numbers, or of arrays of the
 input's shape); several ``--set`` options form the outer product (``beamjax.design.grid``). A
@@ -422,17 +422,22 @@ def _optimize(args) -> int:
         else:
             variables[path] = None
 
-    def report(k, value, x):
-        print(f"iteration {k}: objective {value:.8g}", file=sys.stderr, flush=True)
+    def report(k, values, x):
+        shown = f"{values[0]:.8g}" if len(values) == 1 else f"best of {len(values)} starts {min(values):.8g}"
+        print(f"iteration {k}: objective {shown}", file=sys.stderr, flush=True)
 
-    out = optimize(scene, objective, variables, max_steps=args.max_steps, callback=report)
+    if args.starts < 1:
+        raise SceneError(f"--starts {args.starts}: need an integer >= 1")
+    out = optimize(scene, objective, variables, max_steps=args.max_steps, callback=report,
+                   starts=args.starts, seed=args.seed)
     print(out.message)
     for path, v in out.x.items():
         print(f"  {path} = {np.round(v, 6).tolist()}")
     if args.output:
         with open(args.output, "w") as f:
             f.write(out.scene.to_toml())
-        print(f"  optimised scene: {args.output}")
+        state = "optimised" if out.converged else "best (not converged)"
+        print(f"  {state} scene: {args.output}")
     return 0 if out.converged else 1
 
 
@@ -472,8 +477,12 @@ def _parser() -> argparse.ArgumentParser:
     op.add_argument("--objective", required=True, help='e.g. "maximize beams/box/rotation[-1,-1,0]"')
     op.add_argument("--vary", action="append", required=True, metavar="PATH[=LO:HI]",
                     help="a design variable (numeric key path) and optional bounds; repeatable")
-    op.add_argument("--max-steps", type=int, default=100, help="iteration limit (default 100)")
-    op.add_argument("-o", "--output", default=None, help="write the optimised scene as TOML here")
+    op.add_argument("--max-steps", type=int, default=100, help="iteration limit per start (default 100)")
+    op.add_argument("--starts", type=int, default=1,
+                    help="optimise from this many starts at once: the scene's values and random ones (default 1)")
+    op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    op.add_argument("-o", "--output", default=None,
+                    help="write the best design as a TOML scene here (also when not converged; exit status 1 then)")
     op.set_defaults(fn=_optimize)
     return p
 

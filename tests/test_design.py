@@ -1,4 +1,4 @@
-"""Gradients through the solvers, optimisation and sweeps (issue 5): `beamjax.design`.
+"""Gradients through the solvers, optimisation and sweeps: `beamjax.design`.
 
 Every derivative is checked against central finite differences of the same solve (an independent
 computation: no derivative code involved). FD steps, chosen where truncation (∝ h²) and round-off
@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import beamjax
-from beamjax.design import grid, optimize, sweep, value_and_grad
+from beamjax.design import Variable, grid, optimize, sweep, value_and_grad
+from beamjax.design.optimize import _space
 from beamjax.scene import SceneError, load_scene
 
 EGLASS = {"kind": "lamina", "E1": 53.78e9, "E2": 17.93e9, "G12": 8.96e9, "G13": 8.96e9, "G23": 3.45e9,
@@ -224,3 +225,103 @@ def test_grid_is_an_outer_product():
     assert g["a"].shape == (6,) and g["b"].shape == (6, 2)
     np.testing.assert_array_equal(g["a"], [1, 1, 1, 2, 2, 2])
     np.testing.assert_array_equal(g["b"][:3, 0], [0, 2, 4])
+
+
+# ----------------------------------------------------------------------------------------------
+# the bounded optimiser: every accepted iterate feasible and better, periodic ply angles
+# ----------------------------------------------------------------------------------------------
+
+def paper_box(elements=4):
+    """The box of examples/paper_box.toml (plies [45, -45, -45, 45]) with ``elements`` elements,
+    under its tip force alone, one load step."""
+    import pathlib
+    import tomllib
+
+    data = tomllib.loads((pathlib.Path(__file__).parent.parent / "examples" / "paper_box.toml").read_text())
+    data["beams"][0]["elements"] = elements
+    data["loads"] = [ld for ld in data["loads"] if ld["kind"] == "force"]
+    data["analysis"]["steps"] = 1
+    return load_scene(data)
+
+
+def tip_deflection(results):
+    return results["beams/cantilever/x"][-1, -1, 2]
+
+
+def test_ply_angles_are_periodic_and_a_box_of_one_period_bounds_nothing():
+    x0 = {"laminates.skin.angles": jnp.array([90.0, -90.0, 45.0, 0.0]), "t": jnp.array(2.0),
+          "laminates.core.angles": jnp.array([30.0])}
+    space, z0 = _space(x0, {"laminates.skin.angles": Variable(-90, 90), "t": Variable(1.0, 5.0),
+                            "laminates.core.angles": Variable(20.0, 60.0)})
+    # flat order: the sorted names (core, skin, t). Ply angles over (-90, 90): unbounded,
+    # period 1 in scaled units, reported in [-90, 90)
+    np.testing.assert_array_equal(space.period, [0, 1, 1, 1, 1, 0])
+    assert np.all(np.isinf(space.lower[1:5])) and np.all(np.isinf(space.upper[1:5]))
+    x = space.to_x(z0)
+    np.testing.assert_array_equal(x["laminates.skin.angles"], [-90.0, -90.0, 45.0, 0.0])
+    np.testing.assert_allclose(space.to_x(space.wrap(z0 + 0.75))["laminates.skin.angles"], [45, 45, 0, -45])
+    # a box narrower than the period is a real bound; a plain variable is scaled by its box
+    np.testing.assert_allclose(space.lower[[0, 5]] * space.scale[[0, 5]], [20.0, 1.0])
+    np.testing.assert_allclose(space.upper[[0, 5]] * space.scale[[0, 5]], [60.0, 5.0])
+    with pytest.raises(ValueError, match="variables\\['t'\\]: bounds need lower < upper"):
+        _space(x0, {"laminates.skin.angles": Variable(), "t": Variable(3.0, 1.0), "laminates.core.angles": Variable()})
+    with pytest.raises(ValueError, match="period"):
+        _space(x0, {"laminates.skin.angles": Variable(period=-1.0), "t": Variable(), "laminates.core.angles": Variable()})
+
+
+def test_optimizer_never_worsens_and_finds_the_axial_layup_from_every_start():
+    """Minimum tip deflection of the paper's box under a tip force over its four ply angles, box
+    [-90, 90]: five starts at once — the balanced [45, -45, -45, 45] (on which a clipped L-BFGS
+    returned [90, -90, -90, 90], 40 % worse than its start, as converged), a start on the bounds, the
+    all-90° maximum and two random ones. Every accepted iterate lowers the objective; every run ends
+    converged at the all-axial lay-up (mod 180°, within 0.1°) with the objective of that lay-up
+    solved directly; the maximum is left (an escape) and still ends at the minimum."""
+    scene = paper_box()
+    rng = np.random.default_rng(7)
+    starts = np.concatenate([[[45.0, -45.0, -45.0, 45.0], [90.0, 0.0, -90.0, 45.0], [90.0] * 4],
+                             rng.uniform(-90, 90, size=(2, 4))])
+    out = optimize(scene, tip_deflection, {"laminates.skin.angles": (-90, 90)},
+                   starts={"laminates.skin.angles": starts})
+    axial = float(tip_deflection(beamjax.solve(scene.set("laminates.skin.angles", np.zeros(4)))))
+    print(f"\noptimum {axial:.8g} (all-axial lay-up, solved directly); {out.message}")
+    assert len(out.runs) == 5
+    for k, run in enumerate(out.runs):
+        angles = run.x["laminates.skin.angles"]
+        print(f"  start {np.round(starts[k], 2)}: {len(run.history) - 1} iterations, {run.evaluations} "
+              f"evaluations, {run.escapes} escapes -> {np.round(angles, 5)}; {run.message}")
+        assert np.all(np.diff(run.history) < 0), run.history
+        assert run.converged, run.message
+        assert np.all((angles >= -90) & (angles < 90))
+        assert np.max(np.abs((angles + 90) % 180 - 90)) < 0.1
+        assert run.history[-1] == pytest.approx(axial, rel=1e-9)
+    assert out.runs[2].history[0] > out.runs[0].history[0] and out.runs[2].escapes >= 1
+    assert out.converged and out.history[-1] == min(r.history[-1] for r in out.runs)
+    np.testing.assert_array_equal(out.scene.get("laminates.skin.angles"), out.x["laminates.skin.angles"])
+
+
+def test_optimizer_holds_a_real_bound_and_reports_a_maximum_it_may_not_leave():
+    """Angles boxed in [20, 60] (narrower than their period: a real bound): the optimum is every
+    ply on the lower bound, reached exactly and verified. From the all-90° maximum (unbounded
+    angles) with no escape allowed, the run reports a stationary point that is not a minimum,
+    not converged, and keeps its start."""
+    scene = paper_box(elements=2)
+    out = optimize(scene, tip_deflection, {"laminates.skin.angles": (20.0, 60.0)})
+    assert out.converged, out.message
+    np.testing.assert_array_equal(out.x["laminates.skin.angles"], [20.0] * 4)
+    assert np.all(np.diff(out.history) < 0)
+    top = scene.set("laminates.skin.angles", np.full(4, 90.0))
+    stuck = optimize(top, tip_deflection, {"laminates.skin.angles": None}, max_escapes=0)
+    assert not stuck.converged and "not a minimum" in stuck.message, stuck.message
+    assert len(stuck.history) == 1
+    np.testing.assert_array_equal(stuck.x["laminates.skin.angles"], [-90.0] * 4)
+
+
+def test_optimizer_rejects_bad_settings():
+    scene = paper_box(elements=2)
+    for kwargs, match in (({"starts": 0}, "starts"), ({"max_steps": -1}, "max_steps"), ({"gtol": -1.0}, "gtol"),
+                          ({"starts": {"laminates.skin.angles": np.zeros((2, 3))}}, "starts"),
+                          ({"initial_step": 0.0}, "initial_step")):
+        with pytest.raises(ValueError, match=match):
+            optimize(scene, tip_deflection, {"laminates.skin.angles": (-90, 90)}, **kwargs)
+    with pytest.raises(ValueError, match="variables"):
+        optimize(scene, tip_deflection, {"laminates.skin.angles": (-90,)})

@@ -1,0 +1,97 @@
+"""Gradients of results with respect to scene inputs.
+
+``beamjax.solve(scene.set(path, x))`` is a JAX function of ``x``: a traced solve, differentiated
+implicitly (one banded solve with the converged tangent per stored step; see
+:func:`beamjax.solve`). :func:`value_and_grad` is ``jax.value_and_grad`` (or forward mode) of
+``objective(solve(scene with x))``, compiled once.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Mapping
+
+import jax
+import jax.numpy as jnp
+
+from .._config import solver_jit
+from ..api import solve
+from ..scene import Scene
+
+__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "objective_function"]
+
+
+def set_many(scene: Scene, values: Mapping[str, jax.Array]) -> Scene:
+    """``scene`` with every ``path -> value`` of ``values`` set (see :meth:`Scene.set`)."""
+    for path, value in values.items():
+        scene = scene.set(path, value)
+    return scene
+
+
+def objective_function(scene: Scene, objective: Callable, to_scene: Callable = lambda x: x,
+                       failed_value: float | None = None) -> Callable:
+    """``x -> objective(solve(scene with to_scene(x) set))``, checked to be a scalar.
+
+    Args:
+        scene: the scene.
+        objective: ``objective(results) -> scalar``.
+        to_scene: map from the variables ``x`` to ``{path: value}`` of scene inputs.
+        failed_value: None: a solve that fails raises at run time (``throw=True``). A number
+            (e.g. ``inf``): the solve runs with ``throw=False`` and the function returns this value
+            when any step failed, so that a line search rejects the trial instead of stopping.
+    """
+    def f(x):
+        results = solve(set_many(scene, to_scene(x)), throw=failed_value is None)
+        out = jnp.asarray(objective(results))
+        if out.shape != ():
+            raise ValueError(f"objective: must return a scalar, got an array of shape {out.shape}")
+        if failed_value is not None:
+            ok = jnp.all(results["solver/converged"])
+            out = jnp.where(ok, out, jnp.asarray(failed_value, out.dtype))
+        return out
+
+    return f
+
+
+def forward_value_and_grad(f: Callable) -> Callable:
+    """``x -> (f(x), ∇f(x))`` by forward mode: one ``jvp`` per scalar design variable (vmapped
+    over the basis), for pytrees ``x``. Cheaper than reverse mode for a few variables (no adjoint
+    sweep, no checkpointed recomputation; a smaller program to compile)."""
+    from jax.flatten_util import ravel_pytree
+
+    def vg(x):
+        flat, unravel = ravel_pytree(x)
+        basis = jnp.eye(flat.size, dtype=flat.dtype)
+        values, tangents = jax.vmap(lambda t: jax.jvp(lambda y: f(unravel(y)), (flat,), (t,)))(basis)
+        return values[0], unravel(tangents)
+
+    return vg
+
+
+def gradient_transform(f: Callable, mode: str) -> Callable:
+    """``x -> (f(x), ∇f(x))`` by ``mode`` = "reverse" (``jax.value_and_grad``) or "forward"."""
+    if mode not in ("reverse", "forward"):
+        raise ValueError(f"mode = {mode!r}: choose 'reverse' (any number of variables) or 'forward' "
+                         f"(few variables)")
+    return jax.value_and_grad(f) if mode == "reverse" else forward_value_and_grad(f)
+
+
+def value_and_grad(scene: Scene, objective: Callable, paths, mode: str = "reverse") -> Callable:
+    """A jit-compiled ``x -> (objective value, gradient)`` for the numeric inputs ``paths``.
+
+    Args:
+        scene: the scene.
+        objective: ``objective(results) -> scalar`` of a :class:`~beamjax.results.Results`.
+        paths: key paths of the design variables, e.g. ``["laminates.skin.angles"]``.
+        mode: "reverse" (``jax.value_and_grad``: one adjoint solve per stored state, whatever the
+            number of variables) or "forward" (:func:`forward_value_and_grad`: one tangent solve
+            per variable; cheaper for a few variables).
+
+    Returns:
+        ``fn(x)`` with ``x`` a dict ``path -> array`` (shapes as ``scene.get(path)``), giving
+        ``(value, grads)`` with ``grads`` a dict of the same structure.
+    """
+    paths = list(paths)
+    for p in paths:
+        scene.get(p)  # a clear SceneError for an unknown path
+    f = objective_function(scene, objective, lambda x: {p: x[p] for p in paths})
+    return solver_jit(gradient_transform(f, mode), jax.jit)
