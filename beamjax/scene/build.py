@@ -9,7 +9,6 @@ from typing import Mapping
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .. import inertia as _inertia
 from .. import laminate as _laminate
@@ -56,8 +55,8 @@ class Scene(eqx.Module):
     """One problem: materials, laminates, sections, beams, supports, joints, loads, analysis.
 
     Build with :func:`load_scene`. Attributes:
-        params: numeric inputs (a dict of dicts of JAX arrays, addressed by key paths; see the
-            module docstring). Differentiable leaves.
+        params: numeric inputs (a dict of dicts of JAX arrays, addressed by key paths; see
+            :mod:`beamjax.scene`). Differentiable leaves.
         structure: the static rest of the scene (names, choices, counts, flags), a
             :class:`FrozenDict` mirroring the TOML tables.
     """
