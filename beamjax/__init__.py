@@ -6,7 +6,7 @@ Public names (everything else lives in its module: ``beamjax.laminate``, ``beamj
 
 from . import _config  # noqa: F401  (enables float64, once)
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402,F401
 
 from . import sections  # noqa: E402
 from .api import SolverError, solve  # noqa: E402

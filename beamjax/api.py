@@ -34,7 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .io.hdf5 import ResultsWriter
-from .results import DynamicRecorder, Results, StaticRecorder, _beam_ranges, joint_force_data, stack_steps
+from ._util import is_concrete
+from ._version import __version__
+from .results import DynamicRecorder, Results, StaticRecorder, beam_ranges, joint_force_data, stack_steps
 from .scene import Scene
 from .solvers import dynamic as _dynamic
 from .solvers import static as _static
@@ -158,7 +160,7 @@ def _solve_modal(scene, model, sink, progress):
     steps = {}  # about = "static": the static state, as step 0
     # z and t as arrays: both kinds of state share one compiled modal program
     z, t = model.merge(jnp.zeros((model.n_nodes, 6), dtype)), jnp.asarray(0.0, dtype)
-    k = _static._stiffness_scale(model) if model.n_joints else None  # the static solver's k
+    k = _static.stiffness_scale(model) if model.n_joints else None  # the static solver's k
     if about == "static":
         sol = _static.solve_static(model, scene.static_settings())
         step = recorder.step(len(sol.load_factors) - 1, float(sol.load_factors[-1]), sol.q[-1],
@@ -200,7 +202,7 @@ _SOLVERS = {"static": _solve_static, "dynamic": _solve_dynamic, "modal": _solve_
 
 def is_traced(scene: Scene) -> bool:
     """Whether any numeric input of ``scene`` is a JAX tracer (the solve is being transformed)."""
-    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene.params))
+    return not is_concrete(scene.params)
 
 
 def _state_arrays(model, ranges, q):
@@ -226,7 +228,7 @@ def _traced_static(scene, model):
     t = path.load_factors[keep]
     strain = jax.vmap(model.strain_energy)(q)
     pot = jax.vmap(lambda qq, tt: model.load_potential(qq, tt))(q, t)
-    data = {"time": t, **_state_arrays(model, _beam_ranges(model, scene.output_beams), q),
+    data = {"time": t, **_state_arrays(model, beam_ranges(model, scene.output_beams), q),
             "energy/strain": strain, "energy/potential": pot,
             "solver/iterations": path.iterations[keep], "solver/residual": path.residual[keep],
             "solver/converged": path.converged[keep]}
@@ -241,14 +243,14 @@ def _traced_static(scene, model):
 def _traced_dynamic(scene, model):
     traj = _dynamic.dynamic_trajectory(model, scene.dynamic_settings())
     q, lam = model.split(traj.z)
-    data = {"time": traj.t, **_state_arrays(model, _beam_ranges(model, scene.output_beams), q),
+    data = {"time": traj.t, **_state_arrays(model, beam_ranges(model, scene.output_beams), q),
             "energy/kinetic": traj.kinetic, "energy/strain": traj.strain, "energy/potential": traj.potential,
             "solver/iterations": traj.iterations, "solver/residual": traj.residual,
-            "solver/converged": traj.valid}
+            "solver/converged": traj.converged}
     data.update(_joint_force_arrays(model, traj.k, lam))
     message = ("a time step failed to converge (a traced solve does not cut steps; solver/converged "
                "marks the good steps): try a smaller analysis.dt or a smaller rho_inf")
-    return data, jnp.all(traj.valid), message
+    return data, jnp.all(traj.converged), message
 
 
 def _traced_modal(scene, model):
@@ -261,7 +263,7 @@ def _traced_modal(scene, model):
         path = _static.static_path(model, scene.static_settings())
         z, t, k = path.z[-1], jnp.asarray(1.0, dtype), path.k
         q, lam = model.split(z[None])
-        data.update({"time": t[None], **_state_arrays(model, _beam_ranges(model, scene.output_beams), q),
+        data.update({"time": t[None], **_state_arrays(model, beam_ranges(model, scene.output_beams), q),
                      "solver/converged": path.converged[-1:]})
         ok = jnp.all(path.converged)
     modes = modal_analysis(model, scene.modes, z=z, t=t, k=k)
@@ -276,9 +278,8 @@ _TRACED = {"static": _traced_static, "dynamic": _traced_dynamic, "modal": _trace
 
 
 def _solve_traced(scene, model, throw):
-    from . import __version__
     data, ok, message = _TRACED[scene.analysis_kind](scene, model)
-    data.update({f"beams/{b}/X": model.X[f:f + n] for b, f, n in _beam_ranges(model, scene.output_beams)})
+    data.update({f"beams/{b}/X": model.X[f:f + n] for b, f, n in beam_ranges(model, scene.output_beams)})
     if throw:
         data = {key: eqx.error_if(a, ~ok, message) if jnp.issubdtype(a.dtype, jnp.inexact) else a
                 for key, a in data.items()}
@@ -324,7 +325,6 @@ def solve(scene: Scene, output=None, throw: bool = True,
     number of steps must be concrete. Beam geometry (points, arcs, e2) is differentiable; the
     split of a polyline's elements over its segments stays the one parsed from the scene.
     """
-    from . import __version__
 
     kind = scene.analysis_kind
     model = scene.build_model()

@@ -357,7 +357,7 @@ def _distributed() -> None:
 def _sweep(args) -> int:
     import jax
 
-    from . import __version__
+    from ._version import __version__
     from .design import grid, sweep
     from .io.hdf5 import write_sweep
 

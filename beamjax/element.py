@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import is_concrete
 from .rotation import kinematics, skew, tangent_derivative
 
 
@@ -79,10 +80,6 @@ def quadrature_rule(quadrature: str = "reduced"):
     raise ValueError(f"quadrature must be one of {QUADRATURES}, got {quadrature!r}")
 
 
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def _check_element(X_e, E_e, q_e, D=None):
     """Shape checks (static) and, for concrete inputs, value checks; raise ValueError."""
     for name, x, shape in (("X_e", X_e, (2, 3)), ("E_e", E_e, (2, 3, 3)), ("q_e", q_e, (12,))):
@@ -90,18 +87,18 @@ def _check_element(X_e, E_e, q_e, D=None):
             raise ValueError(f"{name} must have shape {shape} (one element), got {jnp.shape(x)}")
     if D is not None and jnp.shape(D) != (9, 9):
         raise ValueError(f"D must be the (9, 9) section stiffness, got shape {jnp.shape(D)}")
-    if _is_concrete(X_e):
+    if is_concrete(X_e):
         X = np.asarray(X_e, dtype=float)
         if not np.linalg.norm(X[1] - X[0]) > 0.0:
             raise ValueError("X_e: the two reference nodes coincide; element length must be > 0")
-    if _is_concrete(E_e):
+    if is_concrete(E_e):
         E = np.asarray(E_e, dtype=float)
         err = np.abs(np.einsum("jki,jkl->jil", E, E) - np.eye(3)).max()
         if not err < 1e-8:
             raise ValueError(
                 f"E_e: each nodal triad E_e[j] must be orthonormal (E^T E = I), error {err:.2e}"
             )
-    if D is not None and _is_concrete(D):
+    if D is not None and is_concrete(D):
         Dn = np.asarray(D, dtype=float)
         asym = np.abs(Dn - Dn.T).max()
         if not asym <= 1e-10 * max(np.abs(Dn).max(), 1e-300):
@@ -109,7 +106,7 @@ def _check_element(X_e, E_e, q_e, D=None):
 
 
 def _check_zeta(zeta):
-    if _is_concrete(zeta):
+    if is_concrete(zeta):
         z = float(zeta)
         if not 0.0 <= z <= 1.0:
             raise ValueError(f"zeta must lie in [0, 1] (element parameter), got {z}")

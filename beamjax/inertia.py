@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 import equinox as eqx
 
+from ._util import is_concrete
 from .rotation import (kinematics, second_coefficients, skew, tangent, tangent_derivative, tangent_derivative_rate,
                        tangent_second_derivative)
 
@@ -61,10 +62,6 @@ __all__ = [
     "element_kinetic_energy",
     "PointMass",
 ]
-
-
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
 
 
 def _check_lumped(lumped):
@@ -99,9 +96,9 @@ def translational_mass(m, ell, lumped=False):
     _check_lumped(lumped)
     m = jnp.asarray(m, dtype=float)
     ell = jnp.asarray(ell, dtype=float)
-    if _concrete(m) and jnp.ndim(m) == 0 and float(m) < 0:
+    if is_concrete(m) and jnp.ndim(m) == 0 and float(m) < 0:
         raise ValueError(f"m = {float(m)} is invalid: mass per length must be >= 0")
-    if _concrete(ell) and jnp.ndim(ell) == 0 and float(ell) <= 0:
+    if is_concrete(ell) and jnp.ndim(ell) == 0 and float(ell) <= 0:
         raise ValueError(f"ell = {float(ell)} is invalid: element length must be > 0")
     pattern = jnp.eye(2) / 2.0 if lumped else jnp.array([[2.0, 1.0], [1.0, 2.0]]) / 6.0
     return m * ell * pattern
@@ -403,12 +400,12 @@ class PointMass(eqx.Module):
         mass = jnp.asarray(mass, dtype=float)
         if mass.shape != ():
             raise ValueError(f"mass must be a scalar (kg), got shape {mass.shape}")
-        if _concrete(mass) and not (np.isfinite(float(mass)) and float(mass) >= 0.0):
+        if is_concrete(mass) and not (np.isfinite(float(mass)) and float(mass) >= 0.0):
             raise ValueError(f"mass = {float(mass)} is invalid: need a finite value >= 0 (kg)")
         inertia = jnp.zeros((3, 3)) if inertia is None else jnp.asarray(inertia, dtype=float)
         if inertia.shape != (3, 3):
             raise ValueError(f"inertia must have shape (3, 3) (kg m^2), got {inertia.shape}")
-        if _concrete(inertia):
+        if is_concrete(inertia):
             Jn = np.asarray(inertia)
             scale = max(float(np.max(np.abs(Jn))), np.finfo(float).tiny)
             if not np.all(np.isfinite(Jn)):

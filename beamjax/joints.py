@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import is_concrete
 from ._small import mm as _mm
 from .rotation import kinematics, skew, tangent_derivative
 
@@ -87,10 +88,6 @@ _ORTHO_TOL = 1e-6
 # validation of concrete inputs (skipped for tracers)
 
 
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def _array(name, value, shape, what):
     if value is None:
         raise ValueError(f"{name}: missing; expected {what}")
@@ -100,7 +97,7 @@ def _array(name, value, shape, what):
         raise ValueError(f"{name}: expected {what}, got {value!r}") from err
     if shape is not None and arr.shape != shape:
         raise ValueError(f"{name}: expected {what} of shape {shape}, got shape {arr.shape}")
-    if _concrete(arr) and not np.all(np.isfinite(np.asarray(arr))):
+    if is_concrete(arr) and not np.all(np.isfinite(np.asarray(arr))):
         raise ValueError(f"{name}: expected finite numbers ({what}), got {np.asarray(arr)}")
     return arr
 
@@ -113,14 +110,14 @@ def _unit(name, value):
     """A nonzero 3-vector, normalized."""
     v = _array(name, value, (3,), "a nonzero direction [x, y, z] in the global frame at t = 0")
     n = jnp.linalg.norm(v)
-    if _concrete(n) and not float(n) > 0.0:
+    if is_concrete(n) and not float(n) > 0.0:
         raise ValueError(f"{name}: the axis must be a nonzero vector, got {np.asarray(v).tolist()}")
     return v / n
 
 
 def _triad(name, value):
     E = _array(name, value, (3, 3), "a reference triad (columns E1, E2, E3, orthonormal, right-handed)")
-    if _concrete(E):
+    if is_concrete(E):
         En = np.asarray(E)
         err = np.max(np.abs(En.T @ En - np.eye(3)))
         if err > _ORTHO_TOL or np.linalg.det(En) < 0.0:
@@ -136,7 +133,7 @@ def _history(name, value):
     if H.ndim != 2 or H.shape[1] != 2 or H.shape[0] < 1:
         raise ValueError(f"{name}: expected a history of shape (H, 2), H >= 1, rows [t, angle_rad], "
                          f"got shape {H.shape}")
-    if _concrete(H) and not np.all(np.diff(np.asarray(H)[:, 0]) > 0.0):
+    if is_concrete(H) and not np.all(np.diff(np.asarray(H)[:, 0]) > 0.0):
         raise ValueError(f"{name}: the times (first column) must be strictly increasing, got "
                          f"{np.asarray(H)[:, 0].tolist()}")
     return H
@@ -444,7 +441,7 @@ class Universal(AbstractJoint):
         a = _unit("axis", axis)
         b = _unit("axis2", axis2)
         cos = a @ b
-        if _concrete(cos) and abs(float(cos)) > _ORTHO_TOL:
+        if is_concrete(cos) and abs(float(cos)) > _ORTHO_TOL:
             raise ValueError(f"axis2: a universal joint needs axis2 perpendicular to axis "
                              f"(|cos| <= {_ORTHO_TOL:g}), got cos = {float(cos):.6g}")
         b = b - cos * a
@@ -762,7 +759,7 @@ def _positive(name, value, strict):
     x = jnp.asarray(value, dtype=float)
     if x.shape != ():
         raise ValueError(f"{name}: expected a scalar, got shape {x.shape}")
-    if _concrete(x):
+    if is_concrete(x):
         v = float(x)
         if not np.isfinite(v) or v < 0.0 or (strict and v == 0.0):
             raise ValueError(f"{name}: expected a finite number {'> 0' if strict else '>= 0'}, got {v}")

@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import concrete_value
 from .materials import AbstractMaterial
 
 __all__ = [
@@ -52,13 +53,6 @@ __all__ = [
 
 HOOP_OPTIONS = ("Nss", "Nss_Mss")  # valid ``hoop`` options of reduced_wall_matrix
 SHEAR_OPTIONS = ("AH55", "Nsn")  # valid ``shear`` options of reduced_wall_matrix
-
-
-def _concrete(x):
-    """A NumPy copy of ``x`` when its value is known, else ``None`` (a tracer)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x, dtype=float)
 
 
 def _check_material(k: int, mat) -> None:
@@ -116,13 +110,13 @@ class Laminate(eqx.Module):
             )
         for k, mat in enumerate(materials):
             _check_material(k, mat)
-        a = _concrete(angles)
+        a = concrete_value(angles)
         if a is not None:
             for k in np.flatnonzero(~np.isfinite(a)):
                 raise ValueError(
                     f"Laminate ply {k}: angle = {a[k]!r} is invalid: need a finite angle in degrees"
                 )
-        t = _concrete(thicknesses)
+        t = concrete_value(thicknesses)
         if t is not None:
             for k in np.flatnonzero(~(np.isfinite(t) & (t > 0))):
                 raise ValueError(
@@ -286,7 +280,7 @@ def _check_shear_correction(shear_correction) -> None:
     if shear_correction is None:
         return
     try:
-        kc = _concrete(shear_correction)
+        kc = concrete_value(shear_correction)
     except (TypeError, ValueError):
         kc = np.array([np.nan])
     if kc is not None and (kc.ndim != 0 or not np.isfinite(kc) or kc <= 0):

@@ -24,19 +24,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import concrete_value
+
 __all__ = ["AbstractMaterial", "Isotropic", "Lamina"]
 
 
 def _as_float(x) -> jax.Array:
     """``x`` as a float (float64 under ``jax_enable_x64``) JAX array; tracers pass through."""
     return jnp.asarray(x, dtype=float)
-
-
-def _concrete(x):
-    """A NumPy copy of ``x`` when its value is known, else ``None`` (a tracer)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x, dtype=float)
 
 
 def _fmt(v: np.ndarray) -> str:
@@ -47,7 +42,7 @@ def _fmt(v: np.ndarray) -> str:
 
 
 def _check_positive(cls: str, name: str, x) -> None:
-    v = _concrete(x)
+    v = concrete_value(x)
     if v is None:
         return
     if not np.all(np.isfinite(v)) or np.any(v <= 0):
@@ -89,7 +84,7 @@ class Isotropic(AbstractMaterial):
         self.density = _as_float(density)
         _check_positive("Isotropic", "E", self.E)
         _check_positive("Isotropic", "density", self.density)
-        v = _concrete(self.nu)
+        v = concrete_value(self.nu)
         if v is not None and (not np.all(np.isfinite(v)) or np.any(v <= -1.0) or np.any(v >= 0.5)):
             raise ValueError(
                 f"Isotropic.nu = {_fmt(v)} is invalid: need -1 < nu < 0.5 for a positive-definite "
@@ -157,7 +152,7 @@ class Lamina(AbstractMaterial):
         self.G23 = self.G13 if G23 is None else _as_float(G23)
         for name in ("E1", "E2", "G12", "G13", "G23", "density"):
             _check_positive("Lamina", name, getattr(self, name))
-        e1, e2, nu = _concrete(self.E1), _concrete(self.E2), _concrete(self.nu12)
+        e1, e2, nu = concrete_value(self.E1), concrete_value(self.E2), concrete_value(self.nu12)
         if nu is not None and not np.all(np.isfinite(nu)):
             raise ValueError(f"Lamina.nu12 = {_fmt(nu)} is invalid: need a finite value")
         if e1 is not None and e2 is not None and nu is not None:

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import is_concrete
 from . import element as _element
 from . import inertia as _inertia
 from . import joints as _joints
@@ -49,6 +50,9 @@ __all__ = [
     "polyline_nodes",
     "arc_nodes",
     "build_model",
+    "constrained_system",
+    "model_length",
+    "reference_norm",
 ]
 
 DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
@@ -88,12 +92,6 @@ class FrozenArray:
 # ----------------------------------------------------------------------------------------------
 # Reference geometry
 # ----------------------------------------------------------------------------------------------
-
-
-def _concrete(*values) -> bool:
-    """Whether no value (array or None) is a JAX tracer: then the geometry is built with NumPy and
-    checked; otherwise with jax.numpy (differentiable, no value checks)."""
-    return not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(values))
 
 
 def _unit(v, xp=np):
@@ -181,7 +179,7 @@ def polyline_nodes(points, n_elements: int, e2=None, counts=None):
         E1 at an interior vertex is the bisector of the two segment directions; E2 is carried along by
         parallel transport (no spurious twist). NumPy arrays for concrete inputs, JAX arrays else.
     """
-    xp = np if _concrete(points, e2) else jnp
+    xp = np if is_concrete(points, e2) else jnp
     P = xp.asarray(points, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2:
         raise ValueError(f"points must be a list of at least two 3-vectors, got shape {P.shape}")
@@ -232,7 +230,7 @@ def arc_nodes(start, center, angle_deg, n_elements: int, axis=None, e2=None):
     Returns:
         X (n_elements + 1, 3), triads (n_elements + 1, 3, 3) (NumPy for concrete inputs, JAX else).
     """
-    xp = np if _concrete(start, center, angle_deg, axis, e2) else jnp
+    xp = np if is_concrete(start, center, angle_deg, axis, e2) else jnp
     start, center = xp.asarray(start, float), xp.asarray(center, float)
     axis = _unit(xp.asarray([0.0, 0.0, 1.0] if axis is None else axis, float), xp)
     r = start - center
@@ -545,7 +543,7 @@ class Model(eqx.Module):
 
     # -- external forces -------------------------------------------------------------------------
 
-    def _nodal_masses(self):
+    def nodal_masses(self):
         """(n,) translational mass lumped at the nodes (beams + point masses)."""
         me = 0.5 * self.m * self.element_lengths()
         mass = self._scatter_elements(jnp.stack([me, me], axis=1))[:, 0]
@@ -562,7 +560,7 @@ class Model(eqx.Module):
         ell = self.element_lengths()
         if self.gravity is not None:
             g = (t if ramp else 1.0) * self.gravity
-            f = f + self._nodal_masses()[:, None] * g[None, :]
+            f = f + self.nodal_masses()[:, None] * g[None, :]
         eb = self.element_beam.array
         for load, where in zip(self.loads, self.load_nodes):
             val = load_factor_of(load.history, t, ramp) * load.value
@@ -796,6 +794,54 @@ class Model(eqx.Module):
         diag = jax.vmap(lambda x, e, d: _element.reference_translational_stiffness(x, e, d, self.quadrature))(
             self.X[c], self.triads[c], self.D)  # (n_el, 2, 3)
         return jnp.mean(jnp.abs(self._scatter_elements(diag)))
+
+
+# ----------------------------------------------------------------------------------------------
+# The constrained system: the Newton function of statics and of a time step
+# ----------------------------------------------------------------------------------------------
+
+
+def model_length(model):
+    """A length scale of the model: its largest reference coordinate plus its longest element."""
+    return jnp.max(jnp.abs(model.X)) + jnp.max(model.element_lengths())
+
+
+def reference_norm(model, r, f_ext, f_ine=None):
+    """‖f_ext‖ + ‖reactions‖ (+ ‖f_ine‖) over the nodes, with an absolute floor (eps · max|𝔻|).
+
+    ``r`` (n_blocks, 6) is the unsupported residual, whose supported rows are the reactions;
+    ``f_ext``, ``f_ine`` (n, 6) the external and inertia forces assembled in it."""
+    fixed = model.fixed
+    r_nodes, _ = model.split(r)
+    ext = jnp.linalg.norm(jnp.where(fixed, 0.0, f_ext))
+    reac = jnp.linalg.norm(jnp.where(fixed, r_nodes, 0.0))
+    ine = 0.0 if f_ine is None else jnp.linalg.norm(f_ine)
+    floor = jnp.finfo(r.dtype).eps * jnp.max(jnp.abs(model.D))
+    return jnp.maximum(ext + reac + ine, floor)
+
+
+def constrained_system(model, z, t, k, p, target, length, *, ramp=True, inertia=None, full=True, matrix=True):
+    """The Newton function of statics and of one generalized-α step.
+
+    Returns (r, band, ref, scale): the residual and its iteration matrix with the supports
+    applied (band None when ``matrix`` is False: the residual alone), the reference norm ref, and
+    the row weights of the *measured* residual, ``scale`` (n_blocks,): 1 on node rows, ref / (k ·
+    length) on joint rows, so that one relative residual ‖r · scale‖ / ref measures both the
+    force balance (‖R‖ / ref) and the constraint violation (‖Φ‖ / length). The weights are a
+    measure only: the linear solves use r and band as they are (whose joint rows kΦ, kB are
+    scaled like the node rows by k), so factors of an earlier iterate stay valid for a modified
+    Newton step however ref changes."""
+    r, band, f_ext, f_ine = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full, matrix=matrix,
+                                         parts=True)
+    # a measure and a row weighting, not part of the equations (the root does not depend on them):
+    # no derivative (the norm of a zero reaction vector would give 0/0 in implicit derivatives)
+    ref = jax.lax.stop_gradient(reference_norm(model, r, f_ext, f_ine))
+    r, band = model.apply_supports(r, band, z, target)
+    if model.n_joints:
+        scale = jnp.where(jnp.asarray(model.block_is_joint), ref / (k * length), 1.0)
+    else:
+        scale = jnp.ones(model.n_blocks, r.dtype)
+    return r, band, ref, scale
 
 
 # ----------------------------------------------------------------------------------------------

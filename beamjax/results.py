@@ -27,7 +27,7 @@ import jax
 import numpy as np
 
 __all__ = ["Results", "StaticRecorder", "DynamicRecorder", "results_from_static",
-           "results_from_dynamic", "joint_force_data", "stack_steps", "RESULTS_VERSION"]
+           "results_from_dynamic", "joint_force_data", "stack_steps", "beam_ranges", "RESULTS_VERSION"]
 
 RESULTS_VERSION = "1"  # layout version of the results file
 
@@ -85,6 +85,14 @@ class Results(eqx.Module):
         return [(k, self.data[k]) for k in self.keys()]
 
     @property
+    def converged(self):
+        """Whether the solve succeeded: status "success"; for a traced solve (status "traced"),
+        whether every step of ``solver/converged`` converged (a JAX bool)."""
+        if self.status == "traced":
+            return jax.numpy.all(self.data["solver/converged"]) if "solver/converged" in self.data else True
+        return self.status == "success"
+
+    @property
     def beams(self) -> tuple[str, ...]:
         """Names of the beams stored (the ``[output] beams`` subset)."""
         return tuple(sorted({k.split("/")[1] for k in self.data if k.startswith("beams/")}))
@@ -108,7 +116,7 @@ def _energies(model, q, t):
     return model.strain_energy(q), model.load_potential(q, t)
 
 
-def _beam_ranges(model, beams):
+def beam_ranges(model, beams):
     """(name, first node, n_nodes) of the beams to store (all, in model order, by default)."""
     names = [b for b, _, _ in model.beam_ranges]
     beams = names if beams is None else list(beams)
@@ -123,7 +131,7 @@ class _Recorder:
 
     def __init__(self, model, beams: Optional[Sequence[str]] = None):
         self.model = model
-        self.ranges = _beam_ranges(model, beams)
+        self.ranges = beam_ranges(model, beams)
         self.X = np.asarray(model.X)
         self.dtype = self.X.dtype
 

@@ -97,6 +97,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._util import concrete_value
 from .laminate import HOOP_OPTIONS, SHEAR_OPTIONS, Laminate, mass_moments, reduced_wall_matrix
 from .materials import Isotropic
 
@@ -135,15 +136,8 @@ _GAUSS_W = np.array([5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0])
 # ------------------------------------------------------------------------------------------------
 
 
-def _concrete(x):
-    """A NumPy copy of ``x`` when its value is known, else ``None`` (a tracer)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x, dtype=float)
-
-
 def _check_positive(where: str, name: str, x) -> None:
-    v = _concrete(x)
+    v = concrete_value(x)
     if v is not None and (v.ndim != 0 or not np.isfinite(v) or v <= 0):
         raise ValueError(f"{where}: {name} = {x!r} is invalid: need a finite scalar > 0")
 
@@ -565,7 +559,7 @@ class ThinWalledSection(AbstractSection):
             _check_positive(where, "shear_correction", shear_correction)
             shear_correction = float(shear_correction)
         closed = bool(closed)
-        a, b = _concrete(start), _concrete(end)
+        a, b = concrete_value(start), concrete_value(end)
         if a is not None and b is not None:
             _check_contour(where, a, b, closed, torsion)
         self.start = start
@@ -683,7 +677,7 @@ def polygon(points, laminates, closed: bool = False, **options) -> ThinWalledSec
     pts = jnp.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[-1] != 2:
         raise ValueError(f"{where}: points must have shape (N, 2), got {pts.shape}")
-    p = _concrete(pts)
+    p = concrete_value(pts)
     if closed and p is not None and pts.shape[0] > 1 and np.array_equal(p[0], p[-1]):
         pts, p = pts[:-1], p[:-1]
     n = pts.shape[0]
@@ -990,12 +984,12 @@ class MatrixSection(AbstractSection):
         m = jnp.asarray(mass, dtype=float)
         if m.ndim != 0:
             raise ValueError(f"{where}: mass must be a scalar, got shape {m.shape}")
-        for name, v in (("stiffness", _concrete(D)), ("inertia", _concrete(J))):
+        for name, v in (("stiffness", concrete_value(D)), ("inertia", concrete_value(J))):
             if v is not None:
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"{where}: {name} must be finite")
                 _symmetric_psd(where, name, v)
-        mv = _concrete(m)
+        mv = concrete_value(m)
         if mv is not None and (not np.isfinite(mv) or mv < 0):
             raise ValueError(f"{where}: mass = {float(mv)!r} is invalid: need a finite value >= 0")
         self.D_section = D
@@ -1045,7 +1039,7 @@ def matrix(
             )
         vals = [jnp.asarray(classical[k], dtype=float) for k in CLASSICAL_KEYS]
         for k, v in zip(CLASSICAL_KEYS, vals):
-            c = _concrete(v)
+            c = concrete_value(v)
             if c is not None and (c.ndim != 0 or not np.isfinite(c) or c < 0):
                 raise ValueError(
                     f"{where}: classical['{k}'] = {classical[k]!r} is invalid: need a finite "

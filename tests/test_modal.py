@@ -1,4 +1,4 @@
-"""Natural frequencies of a stocky cantilever (issue 4): `beamjax.solvers.modal.modal_analysis`.
+"""Natural frequencies of a stocky cantilever: `beamjax.solvers.modal.modal_analysis`.
 
 References, all computed here independently of beamjax:
 

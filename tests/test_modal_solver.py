@@ -46,7 +46,7 @@ def test_fixed_free_chain_closed_form():
     exact = 4 * k / m * np.sin((2 * j - 1) * np.pi / (2 * (2 * N + 1))) ** 2
     np.testing.assert_allclose(sol.eigenvalues, exact, rtol=1e-11)
     assert bool(sol.converged) and int(sol.iterations) < 100
-    assert np.all(np.asarray(sol.residuals) <= 1e-10)
+    assert np.all(np.asarray(sol.residual) <= 1e-10)
     # phi_j(i) = sin((2j-1) i pi / (2N+1)), i = 1..N
     i = np.arange(1, N + 1)
     shapes = np.sin(np.outer(i, 2 * j - 1) * np.pi / (2 * N + 1))
@@ -74,7 +74,7 @@ def test_free_free_chain_needs_a_negative_shift(shift_factor):
     np.testing.assert_allclose(np.abs(sol.modes[0]), 1 / np.sqrt(N * m), rtol=1e-9)  # rigid translation
     assert bool(sol.converged) and int(sol.iterations) < 30
     if shift_factor < 1e-3:
-        assert float(jnp.max(sol.residuals)) > 1e-10  # stopped by the stall test, not by tol
+        assert float(jnp.max(sol.residual)) > 1e-10  # stopped by the stall test, not by tol
 
 
 def test_six_dof_blocks_with_supported_node_closed_form():
@@ -350,7 +350,7 @@ def test_surplus_subspace_directions_and_missing_modes():
     M = jnp.zeros_like(M).at[np.ix_(free, free)].set(Mf)
     sol = solve(band_from_dense(K, 1, 1), band_from_dense(M, 1, 0), 9, 40, 10, 0.0, 1e-10)
     np.testing.assert_allclose(sol.eigenvalues[:8], sla.eigh(Kf, Mf, eigvals_only=True), rtol=1e-11)
-    assert np.all(np.asarray(sol.residuals[:8]) <= 1e-10)
+    assert np.all(np.asarray(sol.residual[:8]) <= 1e-10)
     assert np.isnan(float(sol.eigenvalues[8])) and not bool(sol.converged)
     np.testing.assert_allclose(sol.modes[:8, :4], 0.0, atol=0)
     assert default_subspace(3, N_SMALL) == 11 and default_subspace(6, 1000) == 14 and default_subspace(20, 1000) == 40

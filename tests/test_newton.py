@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from beamjax import linalg
-from beamjax.solvers.newton import FLOOR_MARGIN, MAX_ITERATIONS, ROUNDOFF, SUCCESS, newton_solve
+from beamjax.solvers.newton import FLOOR_MARGIN, newton_solve
+from beamjax.solvers.status import RESULTS
 
 N_BLOCKS, B, W = 8, 6, 1
 
@@ -64,7 +65,7 @@ def test_full_and_modified_find_the_same_root():
     full = _solve(fn, q0)
     mod = _solve(fn, q0, method="modified")
     for res in (full, mod):
-        assert int(res.status) <= ROUNDOFF
+        assert bool(res.converged)
         assert float(jnp.linalg.norm(r_of(res.q)) / jnp.linalg.norm(f)) <= 1e-12
     np.testing.assert_allclose(mod.q, full.q, rtol=0, atol=1e-12 * float(jnp.abs(full.q).max()))
     # full Newton: one factorization per iteration (the converged iterate needs none); quadratic
@@ -86,7 +87,7 @@ def test_modified_reuses_factors_of_an_earlier_solve():
     fn2, r_of2, f2 = _problem(load=1.01)
     again = _solve(fn2, first.q, method="modified", factors=first.factors, factored=True,
                    refactor_after=10)
-    assert int(again.status) <= ROUNDOFF and int(again.factorizations) == 0 and int(again.iterations) >= 1
+    assert bool(again.converged) and int(again.factorizations) == 0 and int(again.iterations) >= 1
     assert float(jnp.linalg.norm(r_of2(again.q)) / jnp.linalg.norm(f2)) <= 1e-12
     full = _solve(fn2, first.q, factors=first.factors, factored=True)
     assert int(full.factorizations) == int(full.iterations) >= 1
@@ -99,30 +100,30 @@ def test_modified_refactors_when_kept_factors_are_bad():
     q0 = jnp.zeros((N_BLOCKS, B))
     bad = linalg.band_factor(-fn(q0, True)[1])
     res = _solve(fn, q0, method="modified", factors=bad, factored=True)
-    assert int(res.status) <= ROUNDOFF and int(res.factorizations) >= 1
+    assert bool(res.converged) and int(res.factorizations) >= 1
     assert float(jnp.linalg.norm(r_of(res.q)) / jnp.linalg.norm(f)) <= 1e-12
     # not factored: the kept factors are not used at all
     res2 = _solve(fn, q0, method="modified", factors=bad, factored=False)
-    assert int(res2.status) <= ROUNDOFF and int(res2.factorizations) >= 1
+    assert bool(res2.converged) and int(res2.factorizations) >= 1
 
 
 @pytest.mark.parametrize("method", ["full", "modified"])
 def test_a_proven_round_off_floor_is_handed_on(method):
     """A residual with a floor above the tolerance: the first solve proves the floor (a stall at
     round-off) and reports it; a solve of a nearby problem that is handed that floor stops at it
-    (status ROUNDOFF) with fewer iterations than one that must prove it again, and as close to the
+    (status roundoff) with fewer iterations than one that must prove it again, and as close to the
     exact root."""
     level = 1e-13
     fn, r_of, f = _problem()
     first = _solve(_noisy(fn, level), jnp.zeros((N_BLOCKS, B)), tolerance=1e-16, method=method)
     measured_floor = level * float(jnp.linalg.norm(f))  # ‖noise‖ ≈ level ‖f‖ / √3 < this
-    assert int(first.status) == ROUNDOFF
+    assert bool(first.status == RESULTS.roundoff)
     assert 0.05 * measured_floor <= float(first.floor) <= measured_floor
     fn2, r_of2, f2 = _problem(load=1.01)
     exact = _solve(fn2, first.q)  # noise-free root
     again = _solve(_noisy(fn2, level), first.q, tolerance=1e-16, method=method)
     handed = _solve(_noisy(fn2, level), first.q, tolerance=1e-16, method=method, floor=first.floor)
-    assert int(again.status) == int(handed.status) == ROUNDOFF
+    assert bool(again.status == RESULTS.roundoff) and bool(handed.status == RESULTS.roundoff)
     assert int(handed.iterations) < int(again.iterations)
     assert float(handed.floor) == float(first.floor)  # not proven again
     assert float(handed.residual) * float(jnp.linalg.norm(f2)) <= FLOOR_MARGIN * float(first.floor)
@@ -136,8 +137,9 @@ def test_failure_is_reported():
     fn, _, _ = _problem(c=5.0, load=50.0)
     res = jax.jit(lambda q: newton_solve(fn, q, bandwidth=W, tolerance=1e-12, max_iterations=2,
                                          line_search=0, method="modified"))(jnp.zeros((N_BLOCKS, B)))
-    assert int(res.status) == MAX_ITERATIONS and int(res.iterations) == 2
-    assert int(SUCCESS) == 0
+    assert bool(res.status == RESULTS.max_iterations) and int(res.iterations) == 2
+    assert not bool(res.converged) and res.message == "did not converge within max_iterations"
+    assert RESULTS[RESULTS.successful] == "converged"
 
 
 def test_invalid_options():

@@ -1,4 +1,4 @@
-"""Rotating beams driven by a hinge (issue 4): centrifugal stiffening, the spin-up manoeuvre, and
+"""Rotating beams driven by a hinge: centrifugal stiffening, the spin-up manoeuvre, and
 what the paper's simplified iteration matrix costs.
 
 Every scene is the beam of Simo & Vu-Quoc (1986), "On the dynamics of flexible beams under large
@@ -259,7 +259,7 @@ def test_centrifugal_stiffening_of_first_flap_frequency(spin_up):
         assert abs(K / K_ritz - 1) < 0.03
         if w == omega:
             assert abs(K / 1.1933 - 1) < 0.03  # the Southwell coefficient of a uniform cantilever
-    assert 0.45 < ritz_flap_frequency(omega) / OMEGA_FLAP - 1 < 0.50  # the ~48 % rise of the issue
+    assert 0.45 < ritz_flap_frequency(omega) / OMEGA_FLAP - 1 < 0.50  # the ~48 % rise of the reference
 
 
 # ----------------------------------------------------------------------------------------------

@@ -49,11 +49,16 @@ import numpy as np
 from .. import linalg as _linalg
 from .._config import solver_jit
 from ..rotation import rescale_rates
-from .newton import NEWTON_METHODS, ROUNDOFF, implicit_root, newton_solve, stop_gradient
-from .static import constrained_system, model_length
+from ..model import constrained_system, model_length
+from .newton import NEWTON_METHODS, implicit_root, newton_solve, stop_gradient
+from .status import RESULTS, ROUNDOFF, SolverResult, code, from_code
 
-__all__ = ["DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory", "alpha_coefficients",
-           "dynamic_trajectory", "solve_dynamic"]
+__all__ = ["ADJOINTS", "DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory", "alpha_coefficients",
+           "dynamic_trajectory", "initial_state", "run_chunk", "solve_dynamic", "start"]
+
+#: ``adjoint`` of `dynamic_trajectory`: "implicit" (reverse-differentiable, no step cuts) or None
+ADJOINTS = ("implicit", None)
+_STEP_FAILED = int(code(RESULTS.step_failed))
 
 ITERATION_MATRICES = ("full", "paper")
 CHECKPOINT_ABOVE = 200  # stored steps beyond which dynamic_trajectory checkpoints its scan
@@ -81,8 +86,9 @@ class DynamicSettings(eqx.Module):
             factors it at every iteration.
             Both converge to the same tolerance.
         refactor_after: see ``newton``.
-        differentiable: no step cuts (a failed step ends the run), so that the time loop is
-            reverse-differentiable without a differentiable cut loop (`dynamic_trajectory` sets it).
+
+    How the solve is differentiated is not a setting: it is the ``adjoint`` of
+    `dynamic_trajectory`.
     """
 
     t_end: float = eqx.field(static=True, converter=float)
@@ -98,7 +104,6 @@ class DynamicSettings(eqx.Module):
     line_search: int = eqx.field(static=True, default=0)
     newton: str = eqx.field(static=True, default="modified")
     refactor_after: int = eqx.field(static=True, default=3)
-    differentiable: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if not (self.t_end > 0 and math.isfinite(self.t_end)):
@@ -160,7 +165,8 @@ class DynamicSolution(eqx.Module):
         time (T,), q (T, n, 6), v (T, n, 6), iterations (T,), factorizations (T,) (iteration
         matrices evaluated and factored in each stored step), residual (T,), kinetic, strain,
         potential (T,) energies, joint_forces (per joint, (T, n_c) = kλ), status ("success" |
-        "failed"), message, compile_seconds, run_seconds.
+        "failed": the status of a results file, `beamjax.results.Results`), message,
+        compile_seconds, run_seconds; ``converged``: status is "success".
     """
 
     time: np.ndarray
@@ -177,6 +183,10 @@ class DynamicSolution(eqx.Module):
     message: str = eqx.field(static=True)
     compile_seconds: float = eqx.field(static=True, default=0.0)
     run_seconds: float = eqx.field(static=True, default=0.0)
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "success"
 
 
 def _step_system(zz, args, full=True, target=None, length=None, matrix=True):
@@ -242,23 +252,25 @@ def _step(model, st, h, coefs, k, settings, reuse=None, floor=None):
     return DynamicState(t=st.t + h, z=model.merge(q, lam), v=v, acc=acc, a=a_new), res
 
 
-def _advance(model, st, h_nominal, coefs, k, settings, active, memory):
+def _advance(model, st, h_nominal, coefs, k, settings, active, memory, cuts=True):
     """Advance by h_nominal, cutting the step on Newton failure (bounded halvings).
 
     ``active`` (bool, may be traced) False: nothing is computed (the state comes back unchanged,
     ok False); the cut loop then runs no pass, so no ``lax.cond`` wraps the step (a step inside a
-    conditional costs ≈ 1 ms more on XLA:CPU, 2 x 16 bi-pendulum); the differentiable single step
-    has no loop and is skipped by a cond.
+    conditional is slower on XLA:CPU); the single step without cuts has no loop and is skipped by
+    a cond.
     ``memory`` (`_memory`): what one step hands to the next — the round-off floor of the residual
     proven so far (`newton_solve`: later steps stop at it instead of proving it again) and, for
     ``newton = "modified"``, ``(factors, factored, h)`` of the last factored iteration matrix and
     the step size it was built for. Factors are reused only for a step of the same size (β' ∝
     1/h² would make them wrong), and dropped after a failed solve.
-    Returns (state, iterations, factorizations, residual, ok, memory). With ``settings.differentiable`` (traced
-    solves, `dynamic_trajectory`) a step is never cut: a reverse-differentiable loop of cut
-    sub-steps (e.g. equinox's bounded while loop) multiplies compile time several-fold for a path
-    that a well-chosen dt never takes; a failed step ends the run, with ``valid`` False from there
-    on. Otherwise the cuts run in a ``lax.while_loop``."""
+    Returns (state, iterations, factorizations, residual, code, ok, memory): ``code`` the status
+    code of the step (the worst of its converged sub-steps; on failure that of the last try;
+    `RESULTS.step_failed` when not ``active``). ``cuts`` (static) False (`dynamic_trajectory` with
+    ``adjoint="implicit"``): a step is never cut, so that the time loop is reverse-differentiable
+    (a reverse-differentiable loop of cut sub-steps, e.g. equinox's bounded while loop, multiplies
+    compile time several-fold for a path that a well-chosen dt never takes); a failed step ends the
+    run. Otherwise the cuts run in a ``lax.while_loop``."""
     t_goal = jax.lax.stop_gradient(st.t + h_nominal)
     tiny = 1e-9 * jax.lax.stop_gradient(h_nominal)
 
@@ -270,39 +282,41 @@ def _advance(model, st, h_nominal, coefs, k, settings, active, memory):
         F, factored, h_f = reuse
         same = jnp.abs(h - h_f) <= 1e-6 * h
         new, r = _step(model, s, h, coefs, k, settings, (F, factored & same), floor)
-        good = r.status <= ROUNDOFF
+        good = code(r.status) <= ROUNDOFF
         return new, r, (r.floor, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f)))
 
     def cond(c):
-        s, h_try, cuts, its, nf, res, ok, memory = c
+        s, h_try, n_cuts, its, nf, res, worst, last, ok, memory = c
         return ok & (jax.lax.stop_gradient(s.t) < t_goal - tiny)
 
     def body(c):
-        s, h_try, cuts, its, nf, res, ok, memory = c
+        s, h_try, n_cuts, its, nf, res, worst, last, ok, memory = c
         h = jnp.minimum(h_try, t_goal - s.t)
         new, r, memory = attempt(s, h, memory)
-        good = r.status <= ROUNDOFF
+        rc = code(r.status)
+        good = rc <= ROUNDOFF
         s = jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, s)
-        cuts = cuts + jnp.where(good, 0, 1)
-        ok = cuts <= settings.max_cuts
-        return (s, jnp.where(good, h_try, 0.5 * h_try), cuts, its + r.iterations, nf + r.factorizations,
-                jnp.where(good, r.residual, res), ok, memory)
+        n_cuts = n_cuts + jnp.where(good, 0, 1)
+        ok = n_cuts <= settings.max_cuts
+        return (s, jnp.where(good, h_try, 0.5 * h_try), n_cuts, its + r.iterations, nf + r.factorizations,
+                jnp.where(good, r.residual, res), jnp.where(good, jnp.maximum(worst, rc), worst), rc, ok, memory)
 
-    if settings.differentiable:  # one step, no cuts: a failure ends the run (see docstring)
+    if not cuts:  # one step, no cuts: a failure ends the run (see docstring)
         def one_step():
             new, r, memory_new = attempt(st, jnp.asarray(h_nominal, st.t.dtype), memory)
-            good = r.status <= ROUNDOFF
+            rc = code(r.status)
+            good = rc <= ROUNDOFF
             return (jax.tree_util.tree_map(lambda a, b: jnp.where(good, a, b), new, st), r.iterations,
-                    r.factorizations, r.residual, good, memory_new)
+                    r.factorizations, r.residual, rc, good, memory_new)
 
         return jax.lax.cond(active, one_step,
-                            lambda: (st, jnp.int32(0), jnp.int32(0), jnp.zeros((), st.t.dtype), jnp.asarray(False),
-                                     memory))
+                            lambda: (st, jnp.int32(0), jnp.int32(0), jnp.zeros((), st.t.dtype),
+                                     jnp.int32(_STEP_FAILED), jnp.asarray(False), memory))
     init = (st, jnp.asarray(h_nominal, st.t.dtype), jnp.int32(0), jnp.int32(0), jnp.int32(0),
-            jnp.asarray(0.0, st.t.dtype), jnp.asarray(active), memory)
+            jnp.asarray(0.0, st.t.dtype), jnp.int32(0), jnp.int32(_STEP_FAILED), jnp.asarray(active), memory)
     out = jax.lax.while_loop(cond, body, init)
-    s, _, _, its, nf, res, ok, memory = out
-    return s, its, nf, res, ok, memory
+    s, _, _, its, nf, res, worst, last, ok, memory = out
+    return s, its, nf, res, jnp.where(ok, worst, last), ok, memory
 
 
 def _memory(model, settings, dtype):
@@ -321,13 +335,14 @@ def _energies(model, t, z, v):
     return model.kinetic_energy(q, v), model.strain_energy(q), model.load_potential(q, t, ramp=False)
 
 
-def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
+def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining, cuts=True):
     """``settings.chunk`` stored steps (``settings.every`` time steps each) from state ``st``.
 
     Only the first ``n_remaining`` (a traced int) are computed, so the last, partial chunk of a run
     reuses the same compiled program. Returns (state, ok, outputs): outputs a dict of stacked
-    arrays (chunk, ...): t, z, v, iterations, factorizations, residual, kinetic, strain, potential, valid. Steps
-    after a failure are skipped (valid = False)."""
+    arrays (chunk, ...): t, z, v, iterations, factorizations, residual, kinetic, strain, potential,
+    status (int32 `RESULTS` codes of the stored steps). Steps after a failure are skipped (status
+    ``step_failed``). ``cuts`` (static): failed steps are cut (`_advance`)."""
     coefs = alpha_coefficients(jnp.asarray(settings.rho_inf, st.t.dtype))
     h = jnp.asarray(settings.dt, st.t.dtype)
 
@@ -336,15 +351,17 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
         active = ok & (i < n_remaining)
 
         def inner(_, c):
-            s, ok, its, nf, res, memory = c
-            s2, it2, nf2, res2, ok2, memory = _advance(model, s, h, coefs, k, settings, ok, memory)
-            return s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res), memory
+            s, ok, its, nf, res, worst, memory = c
+            s2, it2, nf2, res2, code2, ok2, memory = _advance(model, s, h, coefs, k, settings, ok, memory, cuts)
+            return (s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res),
+                    jnp.where(ok, jnp.maximum(worst, code2), worst), memory)
 
-        c0 = (st, active, jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype), memory)
-        st2, ok2, its, nf, res, memory = (inner(0, c0) if settings.every == 1
-                                          else jax.lax.fori_loop(0, settings.every, inner, c0))
+        c0 = (st, active, jnp.int32(0), jnp.int32(0), jnp.asarray(0.0, st.t.dtype),
+              jnp.where(active, 0, _STEP_FAILED).astype(jnp.int32), memory)
+        st2, ok2, its, nf, res, worst, memory = (inner(0, c0) if settings.every == 1
+                                                 else jax.lax.fori_loop(0, settings.every, inner, c0))
         out = {"t": st2.t, "z": st2.z, "v": st2.v, "iterations": its, "factorizations": nf, "residual": res,
-               "valid": ok2}
+               "status": worst}
         failed = active & ~ok2
         return (st2, ok & ~failed, memory), out
 
@@ -354,7 +371,7 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining):
     (st, ok, _), outs = jax.lax.scan(one_output, (st, ok, _memory(model, settings, st.t.dtype)),
                                      jnp.arange(settings.chunk))
     # energies of the stored states after the time loop, vectorized over the chunk (inside the
-    # loop, the strain energy made each step ≈ 0.5 ms slower on XLA:CPU, 2 x 16 bi-pendulum)
+    # loop they would add to the cost of every step)
     kin, strain, pot = jax.vmap(lambda t, z, v: _energies(model, t, z, v))(outs["t"], outs["z"], outs["v"])
     return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
@@ -369,7 +386,7 @@ def _initial_state(model, settings: DynamicSettings):
     h = settings.dt
     bp = (1 - am) / (beta * h**2 * (1 - af))
     if model.n_joints:
-        m_mean = jnp.mean(model._nodal_masses())
+        m_mean = jnp.mean(model.nodal_masses())
         # in the model's dtype, as _chunk_arguments assumes (dt may be a float64 leaf)
         k = jax.lax.stop_gradient(bp * m_mean + model.translational_stiffness_scale()).astype(dtype)
     else:
@@ -410,13 +427,12 @@ def start(model, settings: DynamicSettings, compile_chunk: bool = True):
     The run starts at rest in the reference configuration (q = 0, v = 0), so all three energies
     are zero there: no velocity, the strains (F20) vanish in the reference configuration, and the
     load potential is −Σ f·u (tested against the model's own energies of that state, which are
-    exactly zero; evaluating them was about a fifth of the initial program's kernels).
+    exactly zero); they are not evaluated.
 
     ``compile_chunk``: also compile the time-step chunk program (`run_chunk`), in this thread,
     while the initial state is compiled and computed in a worker thread: XLA compiles without
-    holding Python's lock, so on two or more cores the two compilations overlap (2 x 16
-    bi-pendulum, 2 cores: first solve 10.5 -> 8.6–8.9 s). Once compiled, this costs a call of the
-    chunk program that computes no step (≈ 1 ms). The worker thread sees JAX's global settings,
+    holding Python's lock, so on two or more cores the two compilations overlap. Once compiled,
+    this costs a call of the chunk program that computes no step. The worker thread sees JAX's global settings,
     not thread-local contexts of the caller (``with jax.default_device(...)``): set those
     globally, or pass False."""
     if compile_chunk:
@@ -473,7 +489,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         n_out = min(settings.chunk, n_out_total - done)
         st, ok, outs = run_chunk(model, st, ok, k, settings, jnp.int32(n_out))
         outs = jax.tree_util.tree_map(np.asarray, outs)
-        n_good = int(np.sum(outs["valid"]))
+        n_good = int(np.sum(outs["status"] <= ROUNDOFF))
         sl = slice(0, n_good)
         record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl], outs["factorizations"][sl],
                outs["residual"][sl],
@@ -517,35 +533,45 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     )
 
 
-class Trajectory(eqx.Module):
+class Trajectory(SolverResult):
     """The stored steps of `dynamic_trajectory` (arrays; differentiable).
 
     Attributes (T = n_steps // every + 1 stored steps, the first at t = 0):
-        t (T,), z (T, n_blocks, 6) = [q; λ], v (T, n, 6), iterations (T,) int32, residual (T,),
-        kinetic, strain, potential (T,), valid (T,) bool (False after a failed step: those
-        entries repeat the last good state), k (the joints' scaling; joint forces are k λ).
+        t (T,), z (T, n_blocks, 6) = [q; λ], v (T, n, 6); status: `RESULTS` per stored step (T,)
+        (the worst of its time steps; ``step_failed`` after a failed step, whose entries repeat
+        the last good state); iterations, factorizations (T,) int32, residual (T,); kinetic,
+        strain, potential (T,); k (the joints' scaling; joint forces are k λ).
     """
 
     t: jax.Array
     z: jax.Array
     v: jax.Array
+    status: RESULTS
     iterations: jax.Array
+    factorizations: jax.Array
     residual: jax.Array
     kinetic: jax.Array
     strain: jax.Array
     potential: jax.Array
-    valid: jax.Array
     k: jax.Array
 
 
-def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optional[int] = None) -> Trajectory:
+def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optional[int] = None,
+                       adjoint: Optional[str] = "implicit") -> Trajectory:
     """A transient solve as one traced program: ``jit``, ``vmap``, ``jax.grad`` and ``jax.jvp`` work.
 
-    The same integrator as `solve_dynamic` (every step a Newton solve, failed steps cut), as a
-    ``lax.scan`` over segments of ``checkpoint_every`` stored steps. Derivatives: every step's
-    converged state is differentiated implicitly (`implicit_root`: one banded solve with the full
-    tangent per step; reverse mode one transposed solve per step, i.e. a discrete adjoint sweep);
-    the Newton iterations are never differentiated.
+    The integrator of `solve_dynamic` (every step a Newton solve), as a ``lax.scan`` over segments
+    of ``checkpoint_every`` stored steps.
+
+    ``adjoint`` chooses how the solve is differentiated:
+
+    * ``"implicit"`` (default): every step's converged state is differentiated implicitly
+      (`implicit_root`: one banded solve with the full tangent per step; reverse mode one
+      transposed solve per step, i.e. a discrete adjoint sweep); the Newton iterations are never
+      differentiated. A step is never cut (the time loop stays reverse-differentiable): a failed
+      step ends the run.
+    * ``None``: not reverse-differentiable; failed steps are cut as in `solve_dynamic` (a
+      ``lax.while_loop``).
 
     **Memory of reverse mode** (the checkpointing rule): up to ``CHECKPOINT_ABOVE`` (200) stored
     steps the scan keeps every step's residuals (states and banded tangents; memory ∝ steps, no
@@ -560,11 +586,14 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
         settings: `DynamicSettings` (``dt`` must be concrete: it fixes the number of steps).
         checkpoint_every: stored steps per checkpointed segment (default: all of them up to
             ``CHECKPOINT_ABOVE`` stored steps, else ⌈√n_out⌉).
+        adjoint: ``"implicit"`` or None (above).
 
     Returns:
         `Trajectory`.
     """
-    settings = dataclasses.replace(settings, differentiable=True)
+    if adjoint not in ADJOINTS:
+        raise ValueError(f"adjoint = {adjoint!r} is invalid; choose one of {ADJOINTS}")
+    cuts = adjoint is None
     n_out = settings.n_steps // settings.every
     if checkpoint_every is None:
         checkpoint_every = n_out if n_out <= CHECKPOINT_ABOVE else math.ceil(math.sqrt(n_out))
@@ -578,7 +607,7 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
 
     def segment(carry, i):
         st, ok = carry
-        st, ok, outs = _run_chunk(model, st, ok, k, seg_settings, n_out - i * seg)
+        st, ok, outs = _run_chunk(model, st, ok, k, seg_settings, n_out - i * seg, cuts)
         return (st, ok), outs
 
     if n_seg > 1:  # one segment: nothing to gain from recomputing it
@@ -587,8 +616,9 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
     _, outs = jax.lax.scan(segment, (st0, jnp.asarray(True)), jnp.arange(n_seg))
     outs = jax.tree_util.tree_map(lambda a: a.reshape((n_seg * seg,) + a.shape[2:])[:n_out], outs)
     kin0, strain0, pot0 = _energies(model, st0.t, st0.z, st0.v)
-    first = {"t": st0.t, "z": st0.z, "v": st0.v, "iterations": jnp.int32(0),
+    first = {"t": st0.t, "z": st0.z, "v": st0.v, "iterations": jnp.int32(0), "factorizations": jnp.int32(0),
              "residual": jnp.zeros((), st0.t.dtype), "kinetic": kin0, "strain": strain0,
-             "potential": pot0, "valid": jnp.asarray(True)}
+             "potential": pot0, "status": jnp.int32(0)}
     full = {key: jnp.concatenate([jnp.asarray(first[key])[None], outs[key]]) for key in first}
+    full["status"] = from_code(full["status"])
     return Trajectory(k=k, **full)

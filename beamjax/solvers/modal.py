@@ -58,6 +58,7 @@ from jax import lax
 
 from .._config import solver_jit
 from ..linalg import band_factor, band_matvec, band_solve
+from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 
 __all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace", "modal_analysis"]
 
@@ -73,7 +74,7 @@ STALL_FACTOR = 0.999
 STALL_EIGENVALUE_RTOL = 1e-10
 
 
-class EigenSolution(eqx.Module):
+class EigenSolution(SolverResult):
     """Result of :func:`band_eigensolve`.
 
     Attributes:
@@ -81,17 +82,20 @@ class EigenSolution(eqx.Module):
             pair that does not exist (more modes asked than finite eigenvalues).
         modes: (m, n) M-normalised mode shapes (``phi_i^T M phi_j = delta_ij``), sign fixed so that
             the entry of largest magnitude is positive.
+        status: `RESULTS`: ``successful`` (all pairs exist and all ``residual <= tol``),
+            ``roundoff`` (the residuals stalled at their round-off floor with the eigenvalues
+            stable, module docstring) or ``eigen_not_converged``; ``converged``: one of the first two.
         iterations: () int, subspace iterations done.
-        residuals: (m,) ``|| mu_i A^{-1} M x_i - x_i ||_M`` of the last check (relative).
-        converged: () bool: all pairs exist and all ``residuals <= tol``, or the residuals
-            stalled at their round-off floor with the eigenvalues stable (module docstring).
+        factorizations: () int, factorizations of ``K - sigma M`` (one).
+        residual: (m,) ``|| mu_i A^{-1} M x_i - x_i ||_M`` of the last check (relative).
     """
 
     eigenvalues: jax.Array
     modes: jax.Array
+    status: RESULTS
     iterations: jax.Array
-    residuals: jax.Array
-    converged: jax.Array
+    factorizations: jax.Array
+    residual: jax.Array
 
 
 def default_subspace(n_modes: int, n: int) -> int:
@@ -278,8 +282,10 @@ def _subspace_iteration(K_band, M_band, shift, n_modes, n_iterations, p, tol):
     sign = jnp.sign(jnp.take_along_axis(modes, big[:, None], axis=1))
     modes = modes * jnp.where(sign == 0, 1.0, sign)
     at_floor = (stall >= STALL_ITERATIONS) & jnp.all(d_mu <= STALL_EIGENVALUE_RTOL)
-    converged = (jnp.all(res <= tol) | at_floor) & jnp.all(genuine[:n_modes])
-    return lam, modes, k, res, converged
+    exist = jnp.all(genuine[:n_modes])
+    status = jnp.where(exist & jnp.all(res <= tol), SUCCESS,
+                       jnp.where(exist & at_floor, ROUNDOFF, code(RESULTS.eigen_not_converged)))
+    return lam, modes, k, res, status.astype(jnp.int32)
 
 
 @jax.custom_jvp
@@ -317,13 +323,13 @@ def band_eigensolve(K_band, M_band, n_modes, n_iterations=100, subspace=None, sh
 
     Returns:
         :class:`EigenSolution`: ``eigenvalues`` (m,) differentiable (simple eigenvalues),
-        ``modes`` (m, n) (constants for differentiation), ``iterations``, ``residuals``,
-        ``converged``.
+        ``modes`` (m, n) (constants for differentiation), ``status``, ``iterations``,
+        ``factorizations``, ``residual`` (and ``converged``, ``message``).
     """
     n_modes, n_iterations, p = _check(K_band, M_band, n_modes, n_iterations, subspace)
     K_band = jnp.asarray(K_band, dtype=jnp.result_type(float, K_band))
     M_band = jnp.asarray(M_band, dtype=K_band.dtype)
-    lam, modes, k, res, converged = _subspace_iteration(
+    lam, modes, k, res, status = _subspace_iteration(
         lax.stop_gradient(K_band),
         lax.stop_gradient(M_band),
         lax.stop_gradient(jnp.asarray(shift, K_band.dtype)),
@@ -333,7 +339,8 @@ def band_eigensolve(K_band, M_band, n_modes, n_iterations=100, subspace=None, sh
         tol,
     )
     lam = _attach_eigenvalue_derivatives(K_band, M_band, lax.stop_gradient(lam), lax.stop_gradient(modes))
-    return EigenSolution(lam, lax.stop_gradient(modes), k, res, converged)
+    return EigenSolution(eigenvalues=lam, modes=lax.stop_gradient(modes), status=from_code(status), iterations=k,
+                         factorizations=jnp.ones((), jnp.int32), residual=res)
 
 
 def band_eigenpairs(K_band, M_band, n_modes, n_iterations=100, subspace=None, shift=0.0, tol=1e-10):
@@ -351,20 +358,23 @@ def band_eigenpairs(K_band, M_band, n_modes, n_iterations=100, subspace=None, sh
 # ----------------------------------------------------------------------------------------------
 
 
-class ModalSolution(eqx.Module):
+class ModalSolution(SolverResult):
     """Natural frequencies and mode shapes of a model about a state.
 
     Attributes:
         frequencies: (m,) natural frequencies (Hz), ascending.
         eigenvalues: (m,) ω² (rad²/s²), differentiable.
         shapes: (m, n_nodes, 6) mass-normalised mode shapes [u, θ] per node.
-        converged: bool, all wanted pairs converged.
+        status, iterations, factorizations, residual: of the eigen-solver (`EigenSolution`).
     """
 
     frequencies: jax.Array
     eigenvalues: jax.Array
     shapes: jax.Array
-    converged: jax.Array
+    status: RESULTS
+    iterations: jax.Array
+    factorizations: jax.Array
+    residual: jax.Array
 
 
 @solver_jit
@@ -400,4 +410,5 @@ def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int
     shapes = sol.modes.reshape(n_modes, model.n_blocks, 6)[:, model.node_block.array]
     lam = sol.eigenvalues
     return ModalSolution(frequencies=jnp.sqrt(jnp.maximum(lam, 0.0)) / (2 * jnp.pi), eigenvalues=lam,
-                         shapes=shapes, converged=sol.converged)
+                         shapes=shapes, status=sol.status, iterations=sol.iterations,
+                         factorizations=sol.factorizations, residual=sol.residual)

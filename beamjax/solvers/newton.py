@@ -1,8 +1,10 @@
 """One Newton–Raphson core for every nonlinear solve in beamjax (statics and each time step).
 
 The loop is a ``lax.while_loop``: it jit-compiles once, runs under ``vmap``, and reports its outcome
-as data (a status code, the iteration count and the residual history), never as an exception inside
-jit. The public solvers turn a failure status into a clear message at the edge.
+as data (a `beamjax.solvers.status.RESULTS` status, the iteration count and the residual history),
+never as an exception inside jit. The public solvers turn a failure status into a clear message at
+the edge. The loop's carry is a `NewtonState`; its status is the int32 code of `RESULTS` (`RUNNING`
+until the iterate is judged).
 
 Each iteration solves the block-banded linear system with the O(N) factorisation of
 `beamjax.linalg`, then takes the full Newton step or, if the residual grew, backtracks (halving the
@@ -11,15 +13,16 @@ step up to ``line_search`` times).
 Convergence (SCENES.md, [analysis]): the relative residual ‖r‖ / ref ≤ ``tolerance``, where ``ref``
 is supplied by the caller (‖f_ext‖ + ‖reactions‖ (+ ‖inertia‖)). A step whose residual stalls at the
 floating-point floor above ``tolerance`` — the increment is at round-off size relative to the state
-and no longer shrinks — is accepted with status ``ROUNDOFF`` (the achieved residual is reported).
+and no longer shrinks — is accepted with status ``RESULTS.roundoff`` (the achieved residual is reported).
 The floor so proven may be passed to the next solve of a sequence (``floor``: the time steps of a
-transient, whose floor changes slowly): that solve accepts, with status ``ROUNDOFF``, an iterate
+transient, whose floor changes slowly): that solve accepts, with status ``roundoff``, an iterate
 whose residual is within ``FLOOR_MARGIN`` times that floor, instead of proving it again with
 iterations that cannot lower the residual any more.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Callable, Optional
 
@@ -28,19 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import linalg as _linalg
-
-# status codes (an Enumeration-like plain int code keeps vmapping trivial)
-SUCCESS = 0
-ROUNDOFF = 1
-MAX_ITERATIONS = 2
-NONFINITE = 3
-
-STATUS_MESSAGES = {
-    SUCCESS: "converged",
-    ROUNDOFF: "converged to the floating-point floor (residual stalled at round-off above the tolerance)",
-    MAX_ITERATIONS: "did not converge within max_iterations",
-    NONFINITE: "the residual or the solution became non-finite (singular tangent or divergence)",
-}
+from .status import MAX_ITERATIONS, NONFINITE, RESULTS, ROUNDOFF, RUNNING, SUCCESS, SolverResult, from_code
 
 # A stalled residual is accepted only below this relative level: above it, a stall is a failure.
 _STALL_ACCEPT = 1e-5
@@ -56,36 +47,80 @@ FLOOR_MARGIN = 2.0
 NEWTON_METHODS = ("full", "modified")
 
 
-class NewtonResult(eqx.Module):
+class NewtonResult(SolverResult):
     """Outcome of one Newton solve.
 
     Attributes:
         q: (n, 6) the solution (the last iterate on failure).
+        status: `RESULTS` item: ``successful``, ``roundoff``, ``max_iterations`` or ``nonfinite``.
         iterations: int32, Newton iterations taken.
+        factorizations: int32, iteration matrices evaluated and factored in this solve.
         residual: relative residual at ``q``.
-        status: int32 status code (SUCCESS, ROUNDOFF, MAX_ITERATIONS, NONFINITE).
         history: (max_iterations + 1,) relative residual per iteration (NaN past the end).
         factors: ``method="modified"``: the `beamjax.linalg.BandFactors` of the last iteration
             matrix factored, for the caller's next solve (``"full"``: None, not kept).
         factored: () bool, ``factors`` hold a factorization (always False for ``"full"``).
-        factorizations: int32, iteration matrices evaluated and factored in this solve.
         floor: the round-off floor of the measured residual ‖r · scale‖ (absolute): the one this
             solve proved (a stall at round-off), else the ``floor`` it was given.
     """
 
     q: jax.Array
+    status: RESULTS
     iterations: jax.Array
+    factorizations: jax.Array
     residual: jax.Array
-    status: jax.Array
     history: jax.Array
     factors: _linalg.BandFactors
     factored: jax.Array
-    factorizations: jax.Array
     floor: jax.Array
 
-    @property
-    def converged(self):
-        return self.status <= ROUNDOFF
+
+class NewtonState(eqx.Module):
+    """The carry of the Newton loop (`newton_solve`): the iterate, the trial point and the
+    bookkeeping of the line search, of the kept factors and of the round-off floor.
+
+    Attributes:
+        q, r: the accepted iterate and its residual (n, 6).
+        dq: the direction from ``q``; ``alpha``: the step fraction of the next trial point.
+        halvings: line-search halvings of the current direction.
+        slope: |Δqᵀ r(q)| of the current direction (measured residual; Crisfield's test).
+        scale: row weights of the measured residual at the last trial (`newton_solve`, ``fn``).
+        r_norm, residual: ‖r · scale‖ and ‖r · scale‖ / ref at ``q``.
+        iterations: accepted iterations; ``code``: the status code (`RUNNING` while iterating).
+        step_prev: ‖Δq‖ of the last accepted direction (the round-off test).
+        first: the next trial is the initial point (not yet a Newton step).
+        history: (max_iterations + 1,) relative residual per iteration.
+        factors, factored: the kept factorization and whether it holds one (``"modified"``).
+        fresh: the current direction comes from factors of the current iterate.
+        chord: iterations with the current (kept) factors.
+        factorizations: iteration matrices factored so far.
+        want: the next pass factors the matrix at the iterate (``"modified"``).
+        hard: the solve has fallen back to full Newton (kept factors did not do).
+        floor: the round-off floor of ‖r · scale‖ known to this solve (0: none).
+    """
+
+    q: jax.Array
+    r: jax.Array
+    dq: jax.Array
+    alpha: jax.Array
+    halvings: jax.Array
+    slope: jax.Array
+    scale: jax.Array
+    r_norm: jax.Array
+    residual: jax.Array
+    iterations: jax.Array
+    code: jax.Array
+    step_prev: jax.Array
+    first: jax.Array
+    history: jax.Array
+    factors: Optional[_linalg.BandFactors]
+    factored: jax.Array
+    fresh: jax.Array
+    chord: jax.Array
+    factorizations: jax.Array
+    want: jax.Array
+    hard: jax.Array
+    floor: jax.Array
 
 
 def newton_solve(
@@ -149,7 +184,7 @@ def newton_solve(
         floor: round-off floor of the measured residual ‖r · scale‖ proven by an earlier solve
             of the same model (`NewtonResult.floor`; None or 0: none): an accepted iterate whose
             residual is at most ``FLOOR_MARGIN`` times this (and at most ``_STALL_ACCEPT``
-            relative) ends the solve with status ``ROUNDOFF``.
+            relative) ends the solve with status ``RESULTS.roundoff``.
 
     Returns:
         `NewtonResult`.
@@ -166,10 +201,10 @@ def newton_solve(
     elif factors is None:
         factors, factored = _linalg.empty_factors(q0.shape[0], bandwidth, q0.shape[1], dtype), False
 
-    def trial(s):
+    def trial(s: NewtonState) -> NewtonState:
         """One pass: the residual at the trial point, its acceptance, the status, and the next
         direction from the current factors (or a request ``want`` to factor at the iterate)."""
-        q_t = s["q"] + s["alpha"] * s["dq"]
+        q_t = s.q + s.alpha * s.dq
         r, band, ref, scale = fn(q_t, not modified)
         rm = r * scale[:, None]
         rn = jnp.linalg.norm(rm)
@@ -177,24 +212,23 @@ def newton_solve(
         # accept a trial that lowers the residual norm, or that lowers the energy-like slope
         # |Δqᵀ r(q + αΔq)| below 0.8 |Δqᵀ r(q)| (Crisfield's line-search test: a residual norm
         # mixes forces of very different stiffness, e.g. the axial residual of a slender beam)
-        slope = jnp.abs(jnp.vdot(s["dq"], rm))
-        improved = finite & ((rn <= s["rn"]) | (slope <= 0.8 * s["slope"]))
+        slope = jnp.abs(jnp.vdot(s.dq, rm))
+        improved = finite & ((rn <= s.r_norm) | (slope <= 0.8 * s.slope))
         # the direction that led here: at round-off size it cannot be judged by the residual
-        dqn = jnp.linalg.norm(s["dq"])
+        dqn = jnp.linalg.norm(s.dq)
         q_norm = jnp.linalg.norm(q_t) + state_scale * jnp.sqrt(q_t.size)
-        tiny = ~s["first"] & (dqn <= 1e3 * eps * q_norm)
+        tiny = ~s.first & (dqn <= 1e3 * eps * q_norm)
         # a direction from kept (stale) factors must lower the residual, else it is rejected and
         # the matrix is factored at the current iterate (no line search on a stale direction)
-        stale = ~s["first"] & ~s["fresh"]
-        reject = stale & ~(finite & ((rn < s["rn"]) | tiny))
-        accept = s["first"] | jnp.where(stale, ~reject,
-                                         improved | (finite & tiny) | (s["ls"] >= line_search))
-        it = s["it"] + jnp.where(accept & ~s["first"], 1, 0)
+        stale = ~s.first & ~s.fresh
+        reject = stale & ~(finite & ((rn < s.r_norm) | tiny))
+        accept = s.first | jnp.where(stale, ~reject, improved | (finite & tiny) | (s.halvings >= line_search))
+        it = s.iterations + jnp.where(accept & ~s.first, 1, 0)
         res = rn / ref
         # at the floor: the increment is at round-off size and no longer shrinking (proven), or
         # the residual is at the floor that an earlier solve proved (known)
-        at_floor = tiny & (dqn >= 0.25 * s["step_prev"])
-        known_floor = rn <= FLOOR_MARGIN * s["floor"]
+        at_floor = tiny & (dqn >= 0.25 * s.step_prev)
+        known_floor = rn <= FLOOR_MARGIN * s.floor
         status = jnp.where(
             ~finite & accept,
             NONFINITE,
@@ -204,105 +238,104 @@ def newton_solve(
                 jnp.where(
                     accept & (at_floor | known_floor) & (res <= _STALL_ACCEPT),
                     ROUNDOFF,
-                    jnp.where(accept & (it >= max_iterations), MAX_ITERATIONS, -1),
+                    jnp.where(accept & (it >= max_iterations), MAX_ITERATIONS, RUNNING),
                 ),
             ),
         ).astype(jnp.int32)
         need_dir = (accept & (status < 0)) | reject
-        chord = s["chord"] + jnp.where(accept & ~s["first"], 1, 0)
+        chord = s.chord + jnp.where(accept & ~s.first, 1, 0)
         if modified:
-            slow = stale & accept & (rn > _SLOW_CONTRACTION * s["rn"])
+            slow = stale & accept & (rn > _SLOW_CONTRACTION * s.r_norm)
             # (d) unless the contraction just observed (linear: kept factors) predicts convergence
             # at the next iteration (one more back-substitution instead of a factorization)
-            converges_next = stale & accept & (rn * rn <= tolerance * ref * s["rn"]) & (chord == refactor_after)
+            converges_next = stale & accept & (rn * rn <= tolerance * ref * s.r_norm) & (chord == refactor_after)
             failing = reject | slow | ((chord >= refactor_after) & ~converges_next)  # the kept factors do not do
-            want = need_dir & (~s["factored"] | failing | s["hard"])
-            hard = s["hard"] | (need_dir & failing)
+            want = need_dir & (~s.factored | failing | s.hard)
+            hard = s.hard | (need_dir & failing)
         else:
-            want, hard = jnp.zeros((), bool), s["hard"]
-        q_b = jnp.where(accept, q_t, s["q"])
-        r_b = jnp.where(accept, r, s["r"])
+            want, hard = jnp.zeros((), bool), s.hard
+        q_b = jnp.where(accept, q_t, s.q)
+        r_b = jnp.where(accept, r, s.r)
 
         def direction(F):
             return -_linalg.band_solve(F, r_b.reshape(-1)).reshape(q_t.shape)
 
         if modified:  # from the kept factors
-            dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s["F"]), lambda: s["dq"])
+            dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s.factors), lambda: s.dq)
         else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
             # the factors are not carried (a copy of them per pass costs more than it is worth)
-            dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s["dq"])
-        return {
-            **s,
-            "slope": jnp.where(need_dir & ~want, jnp.abs(jnp.vdot(dq_new, r_b * scale[:, None])), s["slope"]),
-            "scale": scale,
-            "q": q_b,
-            "r": r_b,
-            "dq": dq_new,
-            "alpha": jnp.where(accept | reject, jnp.ones((), dtype), 0.5 * s["alpha"]),
-            "ls": jnp.where(accept | reject, 0, s["ls"] + 1),
-            "rn": jnp.where(accept, rn, s["rn"]),
-            "res": jnp.where(accept, res, s["res"]),
-            "it": it,
-            "status": status,
-            "step_prev": jnp.where(accept & ~s["first"], dqn, s["step_prev"]),
-            "first": jnp.zeros((), bool),
-            "hist": s["hist"].at[it].set(jnp.where(accept, res, s["hist"][it])),
-            "fresh": jnp.where(need_dir, not modified, s["fresh"]),
-            "factored": s["factored"],
-            "n_factor": s["n_factor"] + jnp.where(need_dir & (not modified), 1, 0),
-            "chord": chord,
-            "want": want,
-            "hard": hard,
-            "floor": jnp.where((status == ROUNDOFF) & at_floor & ~known_floor, rn, s["floor"]),
-        }
+            dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s.dq)
+        return NewtonState(
+            q=q_b,
+            r=r_b,
+            dq=dq_new,
+            alpha=jnp.where(accept | reject, jnp.ones((), dtype), 0.5 * s.alpha),
+            halvings=jnp.where(accept | reject, 0, s.halvings + 1),
+            slope=jnp.where(need_dir & ~want, jnp.abs(jnp.vdot(dq_new, r_b * scale[:, None])), s.slope),
+            scale=scale,
+            r_norm=jnp.where(accept, rn, s.r_norm),
+            residual=jnp.where(accept, res, s.residual),
+            iterations=it,
+            code=status,
+            step_prev=jnp.where(accept & ~s.first, dqn, s.step_prev),
+            first=jnp.zeros((), bool),
+            history=s.history.at[it].set(jnp.where(accept, res, s.history[it])),
+            factors=s.factors,
+            factored=s.factored,
+            fresh=jnp.where(need_dir, not modified, s.fresh),
+            chord=chord,
+            factorizations=s.factorizations + jnp.where(need_dir & (not modified), 1, 0),
+            want=want,
+            hard=hard,
+            floor=jnp.where((status == ROUNDOFF) & at_floor & ~known_floor, rn, s.floor),
+        )
 
-    def factor(s):
+    def factor(s: NewtonState):
         """The iteration matrix at the iterate, factored, and the Newton direction from it."""
-        F = _linalg.band_factor(fn(s["q"], True)[1])
-        return F, -_linalg.band_solve(F, s["r"].reshape(-1)).reshape(s["q"].shape)
+        F = _linalg.band_factor(fn(s.q, True)[1])
+        return F, -_linalg.band_solve(F, s.r.reshape(-1)).reshape(s.q.shape)
 
-    def body(s):
+    def body(s: NewtonState) -> NewtonState:
         if not modified:
             return trial(s)
-        # evaluating the matrix inside a lax.cond costs ≈ 20 % more than the same work in a loop
-        # body on XLA:CPU (2 x 16 bi-pendulum), but it runs rarely; a second loop would compile
+        # the matrix is evaluated inside a lax.cond (it runs rarely): a second loop would compile
         # the residual twice
-        want = s["want"]
-        F, dq = jax.lax.cond(want, factor, lambda s: (s["F"], s["dq"]), s)
-        slope = jnp.abs(jnp.vdot(dq, s["r"] * s["scale"][:, None]))
-        return trial({**s, "F": F, "dq": dq, "slope": jnp.where(want, slope, s["slope"]),
-                      "factored": s["factored"] | want, "fresh": s["fresh"] | want,
-                      "chord": jnp.where(want, 0, s["chord"]), "n_factor": s["n_factor"] + jnp.where(want, 1, 0),
-                      "want": jnp.zeros((), bool)})
+        want = s.want
+        F, dq = jax.lax.cond(want, factor, lambda s: (s.factors, s.dq), s)
+        slope = jnp.abs(jnp.vdot(dq, s.r * s.scale[:, None]))
+        return trial(dataclasses.replace(
+            s, factors=F, dq=dq, slope=jnp.where(want, slope, s.slope), factored=s.factored | want,
+            fresh=s.fresh | want, chord=jnp.where(want, 0, s.chord),
+            factorizations=s.factorizations + jnp.where(want, 1, 0), want=jnp.zeros((), bool)))
 
-    init = {
-        "slope": jnp.asarray(jnp.inf, dtype),
-        "scale": jnp.ones(q0.shape[0], dtype),
-        "q": q0,
-        "r": jnp.zeros_like(q0),
-        "dq": jnp.zeros_like(q0),
-        "alpha": jnp.ones((), dtype),
-        "ls": jnp.int32(0),
-        "rn": jnp.asarray(jnp.inf, dtype),
-        "res": jnp.asarray(jnp.inf, dtype),
-        "it": jnp.int32(0),
-        "status": jnp.int32(-1),
-        "step_prev": jnp.asarray(jnp.inf, dtype),
-        "first": jnp.ones((), bool),
-        "hist": jnp.full((max_iterations + 1,), jnp.nan, dtype),
-        "F": factors,
-        "factored": jnp.asarray(factored, bool),
-        "fresh": jnp.zeros((), bool),
-        "chord": jnp.int32(0),
-        "n_factor": jnp.int32(0),
-        "want": jnp.zeros((), bool),
-        "hard": jnp.zeros((), bool),
-        "floor": jnp.zeros((), dtype) if floor is None else jnp.asarray(floor, dtype),
-    }
-    s = jax.lax.while_loop(lambda s: s["status"] < 0, body, init)
-    return NewtonResult(q=s["q"], iterations=s["it"], residual=s["res"], status=s["status"], history=s["hist"],
-                        factors=s["F"], factored=s["factored"], factorizations=s["n_factor"],
-                        floor=s["floor"])
+    init = NewtonState(
+        q=q0,
+        r=jnp.zeros_like(q0),
+        dq=jnp.zeros_like(q0),
+        alpha=jnp.ones((), dtype),
+        halvings=jnp.int32(0),
+        slope=jnp.asarray(jnp.inf, dtype),
+        scale=jnp.ones(q0.shape[0], dtype),
+        r_norm=jnp.asarray(jnp.inf, dtype),
+        residual=jnp.asarray(jnp.inf, dtype),
+        iterations=jnp.int32(0),
+        code=jnp.int32(RUNNING),
+        step_prev=jnp.asarray(jnp.inf, dtype),
+        first=jnp.ones((), bool),
+        history=jnp.full((max_iterations + 1,), jnp.nan, dtype),
+        factors=factors,
+        factored=jnp.asarray(factored, bool),
+        fresh=jnp.zeros((), bool),
+        chord=jnp.int32(0),
+        factorizations=jnp.int32(0),
+        want=jnp.zeros((), bool),
+        hard=jnp.zeros((), bool),
+        floor=jnp.zeros((), dtype) if floor is None else jnp.asarray(floor, dtype),
+    )
+    s = jax.lax.while_loop(lambda s: s.code < 0, body, init)
+    return NewtonResult(q=s.q, status=from_code(s.code), iterations=s.iterations,
+                        factorizations=s.factorizations, residual=s.residual, history=s.history,
+                        factors=s.factors, factored=s.factored, floor=s.floor)
 
 
 # ----------------------------------------------------------------------------------------------

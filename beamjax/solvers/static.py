@@ -1,15 +1,24 @@
 """Nonlinear statics: load stepping with Newton–Raphson and step cutting (FORMULATION §4–6).
 
-The load factor t goes from 0 to 1 in ``steps`` equal steps. Each load step is one call of a
-jit-compiled function (`load_step`) that sets the supported DOFs, runs the Newton core and rescales
-the rotation vectors (F36); the step function compiles once per model structure and is reused for
-every step, every cut step and every later solve of a model of the same structure.
+The load factor t goes from 0 to 1 in ``steps`` equal steps. One algorithm, traced: `advance`
+takes the solve from one scheduled load factor to the next as a ``lax.while_loop`` over tries —
+each try a secant predictor and one Newton solve (`load_step`: supported DOFs set, the Newton core,
+rotation vectors rescaled, F36). When a try fails (no convergence in ``max_iterations``, or a
+non-finite residual), the increment is halved and retried, up to ``max_cuts`` consecutive times;
+after a successful cut step the solver works its way back to the scheduled load factors. A step
+that still fails stops the solve.
 
-When a step fails (no convergence in ``max_iterations``, or a non-finite residual), the increment is
-halved and retried, up to ``max_cuts`` consecutive times; after a successful cut step the solver
-works its way back to the scheduled load factors. A step that still fails stops the solve: the
-`StaticSolution` keeps every converged step, ``status="failed"`` and a message that names the load
-step and the residual history.
+Two drivers of the same `advance`:
+
+* `static_path`: a ``lax.scan`` over the scheduled steps, one traced program (``jit``, ``vmap``,
+  ``jax.grad``; the stored states differentiated implicitly);
+* `solve_static`: a thin host loop calling the compiled `advance` once per scheduled step, for
+  progress and streaming (``on_step``). It returns a `StaticSolution` with every converged step,
+  and on failure ``status="failed"`` and a message that names the load step and the residual
+  history.
+
+`advance` compiles once per model structure and is reused for every step and every later solve
+of a model of the same structure.
 """
 
 from __future__ import annotations
@@ -22,11 +31,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._config import solver_jit
+from ..model import constrained_system, model_length
 from ..rotation import rescale
-from .newton import STATUS_MESSAGES, ROUNDOFF, implicit_root, newton_solve, stop_gradient
+from .newton import implicit_root, newton_solve, stop_gradient
+from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
+from .status import message as status_message
 
-__all__ = ["StaticSettings", "StaticSolution", "StaticPath", "constrained_system", "load_step", "solve_static",
-           "static_path"]
+__all__ = ["ADJOINTS", "StaticSettings", "StaticSolution", "StaticPath", "advance", "load_step", "solve_static",
+           "static_path", "stiffness_scale"]
+
+ADJOINTS = ("implicit", None)
+# a load factor within this many ulps of a scheduled one has reached it
+_REACH_ULPS = 64
 
 
 class StaticSettings(eqx.Module):
@@ -59,15 +75,18 @@ class StaticSettings(eqx.Module):
 
 
 class StaticSolution(eqx.Module):
-    """The converged load steps of a static solve.
+    """The converged load steps of an eager static solve (`solve_static`; host arrays).
 
     Attributes:
         load_factors: (T,) load factors; the first entry is the reference state (0).
         q: (T, n_nodes, 6) states [u, θ] per node.
-        iterations: (T,) Newton iterations of each step (0 for the reference state).
+        iterations: (T,) Newton iterations of each step, summed over its cut sub-steps (0 for the
+            reference state).
+        factorizations: (T,) iteration matrices factored in each step.
         residual: (T,) achieved relative residual of each step.
         joint_forces: per joint, (T, n_c) constraint forces kλ (scene order; empty without joints).
-        status: "success" | "failed".
+        k: the augmented-Lagrangian scaling used (joint forces are k λ).
+        status: "success" | "failed" (the status of a results file, `beamjax.results.Results`).
         message: summary (the failed step and its residual history on failure; notes on steps
             accepted at the round-off floor).
     """
@@ -75,58 +94,29 @@ class StaticSolution(eqx.Module):
     load_factors: np.ndarray
     q: np.ndarray
     iterations: np.ndarray
+    factorizations: np.ndarray
     residual: np.ndarray
     joint_forces: tuple
+    k: np.ndarray
     status: str = eqx.field(static=True)
     message: str = eqx.field(static=True)
 
-
-def _reference_norm(model, r, f_ext, f_ine=None):
-    """‖f_ext‖ + ‖reactions‖ (+ ‖f_ine‖) over the nodes, with an absolute floor (eps · max|𝔻|).
-
-    ``r`` (n_blocks, 6) is the unsupported residual, whose supported rows are the reactions;
-    ``f_ext``, ``f_ine`` (n, 6) the external and inertia forces assembled in it."""
-    fixed = model.fixed
-    r_nodes, _ = model.split(r)
-    ext = jnp.linalg.norm(jnp.where(fixed, 0.0, f_ext))
-    reac = jnp.linalg.norm(jnp.where(fixed, r_nodes, 0.0))
-    ine = 0.0 if f_ine is None else jnp.linalg.norm(f_ine)
-    floor = jnp.finfo(r.dtype).eps * jnp.max(jnp.abs(model.D))
-    return jnp.maximum(ext + reac + ine, floor)
+    @property
+    def converged(self) -> bool:
+        return self.status == "success"
 
 
-def constrained_system(model, z, t, k, p, target, length, *, ramp=True, inertia=None, full=True, matrix=True):
-    """The Newton function of statics and of one generalized-α step.
-
-    Returns (r, band, ref, scale): the residual and its iteration matrix with the supports
-    applied (band None when ``matrix`` is False: the residual alone), the reference norm ref, and
-    the row weights of the *measured* residual, ``scale`` (n_blocks,): 1 on node rows, ref / (k ·
-    length) on joint rows, so that one relative residual ‖r · scale‖ / ref measures both the
-    force balance (‖R‖ / ref) and the constraint violation (‖Φ‖ / length). The weights are a
-    measure only: the linear solves use r and band as they are (whose joint rows kΦ, kB are
-    scaled like the node rows by k), so factors of an earlier iterate stay valid for a modified
-    Newton step however ref changes."""
-    r, band, f_ext, f_ine = model.system(z, t, k, p, ramp=ramp, inertia=inertia, full=full, matrix=matrix,
-                                         parts=True)
-    # a measure and a row weighting, not part of the equations (the root does not depend on them):
-    # no derivative (the norm of a zero reaction vector would give 0/0 in implicit derivatives)
-    ref = jax.lax.stop_gradient(_reference_norm(model, r, f_ext, f_ine))
-    r, band = model.apply_supports(r, band, z, target)
-    if model.n_joints:
-        scale = jnp.where(jnp.asarray(model.block_is_joint), ref / (k * length), 1.0)
-    else:
-        scale = jnp.ones(model.n_blocks, r.dtype)
-    return r, band, ref, scale
+@solver_jit
+def _joint_scaling(model):
+    return jax.lax.stop_gradient(model.translational_stiffness_scale())
 
 
-def model_length(model):
-    """A length scale of the model: its largest reference coordinate plus its longest element."""
-    return jnp.max(jnp.abs(model.X)) + jnp.max(model.element_lengths())
-
-
-@eqx.filter_jit
-def _stiffness_scale(model):
-    return model.translational_stiffness_scale()
+def stiffness_scale(model):
+    """The augmented-Lagrangian scaling k = p of the static solve (FORMULATION §8): the model's
+    translational stiffness scale with joints (compiled), 1 without."""
+    if not model.n_joints:
+        return jnp.asarray(1.0, model.X.dtype)
+    return _joint_scaling(model)
 
 
 def _static_system(z, args, target=None, length=None, matrix=True):
@@ -167,17 +157,115 @@ def load_step(model, z, t, k, settings: StaticSettings):
     return _load_step(model, z, t, k, settings)
 
 
-def _predict(z, z_old, dt, dt_old):
-    """Secant predictor: extrapolate the last converged increment to the next load factor
-    (z + (z − z_old) dt/dt_old), unless a rotation vector was rescaled in the last step (its
-    increment then jumps by 2π) or there is no previous step. Cuts the Newton iterations of a
-    smooth path (e.g. the roll-up) several-fold; the converged state does not depend on it."""
-    if z_old is None:
-        return z
-    dz = np.asarray(z) - np.asarray(z_old)
-    if np.any(np.abs(dz) > 3.0):  # a 2π jump of a rescaled rotation vector
-        return z
-    return z + jnp.asarray(dz * (dt / dt_old), z.dtype)
+class PathState(eqx.Module):
+    """The carry of the load stepping (`advance`).
+
+    Attributes:
+        i: scheduled steps done; ``t``: the load factor reached; ``z``: the state there.
+        dz, dt_old: the last converged increment and its load increment (the secant predictor).
+        cuts: current halvings of the scheduled increment; ``failed``: the solve has stopped.
+        iterations, factorizations, residual, code: of the last scheduled step done (the counts
+            summed over its cut sub-steps, the code the worst of them).
+        t_try: load factor of the last try; ``fail_code``, ``history``: status code and residual
+            history of the last failed try (NaN history if none).
+    """
+
+    i: jax.Array
+    t: jax.Array
+    z: jax.Array
+    dz: jax.Array
+    dt_old: jax.Array
+    cuts: jax.Array
+    failed: jax.Array
+    iterations: jax.Array
+    factorizations: jax.Array
+    residual: jax.Array
+    code: jax.Array
+    t_try: jax.Array
+    fail_code: jax.Array
+    history: jax.Array
+
+
+def initial_path_state(model, settings: StaticSettings) -> PathState:
+    """The reference state (load factor 0, z = 0) before the first load step."""
+    dtype = model.X.dtype
+    z0 = model.merge(jnp.zeros((model.n_nodes, 6), dtype))
+    zero, izero = jnp.zeros((), dtype), jnp.int32(0)
+    return PathState(i=izero, t=zero, z=z0, dz=jnp.zeros_like(z0), dt_old=zero, cuts=izero,
+                     failed=jnp.zeros((), bool), iterations=izero, factorizations=izero, residual=zero,
+                     code=jnp.int32(SUCCESS), t_try=zero, fail_code=jnp.int32(SUCCESS),
+                     history=jnp.full((settings.max_iterations + 1,), jnp.nan, dtype))
+
+
+def _advance(model, k, settings: StaticSettings, s: PathState) -> PathState:
+    """Load steps from ``s`` to the next scheduled load factor (or to the failure): a
+    ``lax.while_loop`` over tries. Nothing is computed once the solve has failed."""
+    dtype = s.t.dtype
+    n_steps = settings.steps
+    step0 = jnp.asarray(1.0 / n_steps, dtype)
+    reach = _REACH_ULPS * jnp.finfo(dtype).eps
+    goal = (s.i + 1).astype(dtype) / n_steps
+    i_goal = s.i + 1
+    s = eqx.tree_at(lambda p: (p.iterations, p.factorizations, p.code), s,
+                    (jnp.int32(0), jnp.int32(0), jnp.int32(SUCCESS)))
+
+    def cond(s):
+        return (s.i < i_goal) & ~s.failed
+
+    def body(s):
+        t_next = s.t + step0 / 2.0 ** s.cuts.astype(dtype)
+        t_goal = jnp.where(t_next >= goal - reach, goal, t_next)
+        # secant predictor: the last converged increment extrapolated to t_goal, unless there is no
+        # previous step or a rotation vector was rescaled in it (its increment then jumps by 2π)
+        use = (s.dt_old > 0) & ~jnp.any(jnp.abs(s.dz) > 3.0)
+        ratio = jnp.where(use, (t_goal - s.t) / jnp.where(use, s.dt_old, 1.0), 0.0)
+        r = _load_step(model, s.z + ratio * s.dz, t_goal, k, settings)
+        r_code = code(r.status)
+        good = r_code <= ROUNDOFF
+        reached = good & (t_goal == goal)
+        cuts = jnp.where(good, jnp.where(reached, jnp.maximum(s.cuts - 1, 0), s.cuts), s.cuts + 1)
+        return PathState(
+            i=jnp.where(reached, i_goal, s.i),
+            t=jnp.where(good, t_goal, s.t),
+            z=jnp.where(good, r.q, s.z),
+            dz=jnp.where(good, r.q - s.z, s.dz),
+            dt_old=jnp.where(good, t_goal - s.t, s.dt_old),
+            cuts=cuts,
+            failed=cuts > settings.max_cuts,
+            iterations=s.iterations + r.iterations,
+            factorizations=s.factorizations + r.factorizations,
+            residual=jnp.where(good, r.residual, s.residual),
+            code=jnp.where(good, jnp.maximum(s.code, r_code), s.code),
+            t_try=t_goal,
+            fail_code=jnp.where(good, s.fail_code, r_code),
+            history=jnp.where(good, s.history, r.history),
+        )
+
+    return jax.lax.while_loop(cond, body, s)
+
+
+@solver_jit
+def advance(model, k, settings: StaticSettings, state: PathState) -> PathState:
+    """`PathState` at the next scheduled load factor (or at the failure), compiled: the step of
+    `solve_static`'s host loop (the same algorithm as `static_path`)."""
+    return _advance(model, k, settings, state)
+
+
+def _step_status(s: PathState, i):
+    """Status code of scheduled step ``i`` after `advance` to it: the worst code of its sub-steps;
+    the failed try's code for the step where the solve stopped, `step_failed` after it."""
+    return jnp.where(s.i >= i, s.code, jnp.where(s.i == i - 1, s.fail_code, code(RESULTS.step_failed)))
+
+
+def failure_message(s, settings: StaticSettings) -> str:
+    """The message of a failed solve from its final (concrete) `PathState`."""
+    hist = np.asarray(s.history)
+    hist = hist[np.isfinite(hist)] if np.any(np.isfinite(hist)) else hist
+    return (f"load step {int(s.i) + 1} of {settings.steps} failed at load factor {float(s.t_try):.6g} "
+            f"(last converged load factor {float(s.t):.6g}) after {settings.max_cuts} step cuts: "
+            f"{status_message(from_code(s.fail_code))}; residual history of the last try: "
+            + ", ".join(f"{h:.3e}" for h in hist)
+            + ". Try more load steps, a larger max_iterations, or check supports and loads.")
 
 
 def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Optional[Callable] = None):
@@ -187,69 +275,46 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
         model: a `beamjax.model.Model`.
         settings: `StaticSettings`.
         on_step: optional ``on_step(k, load_factor, q, iterations, residual)`` called (in Python)
-            after each converged step, k = 1, 2, ...; used to stream results to a file.
+            after each converged scheduled step, k = 1, 2, ...; used to stream results to a file.
 
     Returns:
         `StaticSolution` (status "failed" with the converged steps kept if a step fails after
         ``max_cuts`` step cuts).
     """
-    dtype = model.X.dtype
-    z = model.merge(jnp.zeros((model.n_nodes, 6), dtype))
-    k = _stiffness_scale(model) if model.n_joints else jnp.asarray(1.0, dtype)
-    ts, qs, its, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0.0], [np.zeros((model.n_joints, 6))]
-    targets = [k / settings.steps for k in range(1, settings.steps + 1)]
-    t_done, cuts, n_roundoff = 0.0, 0, 0
-    z_old, dt_old = None, None
-    status, message = "success", ""
-    target_i = 0
-    dt = targets[0]
-    while target_i < len(targets):
-        t_goal = min(t_done + dt, targets[target_i])
-        result = load_step(model, _predict(z, z_old, t_goal - t_done, dt_old), jnp.asarray(t_goal, dtype), k, settings)
-        code = int(result.status)
-        if code <= ROUNDOFF:
-            z_old, dt_old = z, t_goal - t_done
-            z = result.q
-            t_done = t_goal
-            n_roundoff += code == ROUNDOFF
-            q_new, lam_new = model.split(z)
-            ts.append(t_done)
-            qs.append(np.asarray(q_new))
-            lams.append(np.asarray(lam_new))
-            its.append(int(result.iterations))
-            res.append(float(result.residual))
-            if on_step is not None:
-                on_step(len(ts) - 1, t_done, qs[-1], its[-1], res[-1])
-            if np.isclose(t_done, targets[target_i], rtol=0, atol=1e-14):
-                target_i += 1
-                cuts = max(cuts - 1, 0)
-            dt = (1.0 / settings.steps) / 2**cuts
-            continue
-        cuts += 1
-        if cuts > settings.max_cuts:
-            hist = np.asarray(result.history)
-            hist = hist[np.isfinite(hist)] if np.any(np.isfinite(hist)) else hist
-            status = "failed"
-            message = (
-                f"load step {target_i + 1} of {settings.steps} failed at load factor {t_goal:.6g} "
-                f"(last converged load factor {t_done:.6g}) after {settings.max_cuts} step cuts: "
-                f"{STATUS_MESSAGES[code]}; residual history of the last try: "
-                + ", ".join(f"{h:.3e}" for h in hist)
-                + ". Try more load steps, a larger max_iterations, or check supports and loads."
-            )
+    k = stiffness_scale(model)
+    s = initial_path_state(model, settings)
+    ts, qs, its, nfs, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0], [0.0], \
+        [np.zeros((model.n_joints, 6))]
+    n_roundoff, status, message = 0, "success", ""
+    for _ in range(settings.steps):
+        s = advance(model, k, settings, s)
+        if bool(s.failed):
+            status, message = "failed", failure_message(s, settings)
             break
-        dt = dt / 2
+        n_roundoff += int(s.code) == ROUNDOFF
+        q_new, lam_new = model.split(np.asarray(s.z))
+        ts.append(float(s.t))
+        qs.append(q_new)
+        lams.append(lam_new)
+        its.append(int(s.iterations))
+        nfs.append(int(s.factorizations))
+        res.append(float(s.residual))
+        if on_step is not None:
+            on_step(len(ts) - 1, ts[-1], qs[-1], its[-1], res[-1])
     if status == "success":
         message = f"converged in {len(ts) - 1} load steps, {int(np.sum(its))} Newton iterations"
         if n_roundoff:
             message += f"; {n_roundoff} step(s) accepted at the round-off floor"
+    k = np.asarray(k)
     return StaticSolution(
         load_factors=np.asarray(ts),
         q=np.stack(qs),
         iterations=np.asarray(its, np.int32),
+        factorizations=np.asarray(nfs, np.int32),
         residual=np.asarray(res),
-        joint_forces=tuple(np.stack([np.asarray(k) * l[j, : jt.n_constraints] for l in lams])
+        joint_forces=tuple(np.stack([k * l[j, : jt.n_constraints] for l in lams])
                            for j, jt in enumerate(model.joints)),
+        k=k,
         status=status,
         message=message,
     )
@@ -260,16 +325,18 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
 # ----------------------------------------------------------------------------------------------
 
 
-class StaticPath(eqx.Module):
+class StaticPath(SolverResult):
     """The scheduled load steps of `static_path` (arrays; differentiable).
 
     Attributes:
         load_factors: (steps + 1,) 0, 1/steps, ..., 1.
         z: (steps + 1, n_blocks, 6) converged block states [q; λ] (steps after a failure repeat the
             last converged state).
+        status: `RESULTS` per scheduled step (steps + 1,): the worst of its cut sub-steps; the
+            failed try's status at the step where the solve stopped, ``step_failed`` after it.
         iterations: (steps + 1,) int32 Newton iterations per scheduled step (cut sub-steps summed).
+        factorizations: (steps + 1,) int32 iteration matrices factored per scheduled step.
         residual: (steps + 1,) achieved relative residuals.
-        converged: (steps + 1,) bool, the scheduled steps that converged.
         k: the augmented-Lagrangian scaling used (joint forces are k λ).
         failed_at: load factor where the solve stopped (``inf`` when every step converged).
         history: (max_iterations + 1,) relative residuals of the last failed try (NaN if none).
@@ -277,90 +344,60 @@ class StaticPath(eqx.Module):
 
     load_factors: jax.Array
     z: jax.Array
+    status: RESULTS
     iterations: jax.Array
+    factorizations: jax.Array
     residual: jax.Array
-    converged: jax.Array
     k: jax.Array
     failed_at: jax.Array
     history: jax.Array
 
 
-def static_path(model, settings: StaticSettings = StaticSettings()) -> StaticPath:
+def static_path(model, settings: StaticSettings = StaticSettings(), adjoint: Optional[str] = "implicit") \
+        -> StaticPath:
     """Nonlinear statics as one traced program: ``jit``, ``vmap`` and ``jax.grad``/``jvp`` work.
 
-    The same algorithm as `solve_static` — equal load steps, secant predictor, step halving on a
-    failed Newton solve (at most ``max_cuts`` consecutive halvings), rescaled rotation vectors —
-    as a ``lax.while_loop`` over tries, storing the ``steps`` scheduled load factors (cut
-    sub-steps are not stored). A failure is data (``converged``, ``failed_at``), never an
-    exception inside jit.
-
-    Derivatives: each stored state is a root of the static residual at its load factor, so it is
-    differentiated by the implicit function theorem (`implicit_root`): one banded solve with the
-    tangent at that state per stored step, reverse mode one transposed solve; the load path and the
-    Newton iterations are never differentiated. (Elastic statics has no history: the state at load
-    factor t depends only on the inputs and t.)
+    The algorithm of `solve_static` (`advance`), as a ``lax.scan`` over the ``steps`` scheduled
+    load factors (cut sub-steps are not stored). A failure is data (``status``, ``failed_at``),
+    never an exception inside jit.
 
     Args:
         model: a `beamjax.model.Model` (its float leaves may be tracers).
         settings: `StaticSettings`.
+        adjoint: how the stored states are differentiated. ``"implicit"`` (default): each stored
+            state is a root of the static residual at its load factor, differentiated by the
+            implicit function theorem (`implicit_root`: one banded solve with the tangent at that
+            state, reverse mode one transposed solve); the load path and the Newton iterations are
+            never differentiated (elastic statics has no history: the state at load factor t
+            depends only on the inputs and t). ``None``: no derivatives (the states are constants).
 
     Returns:
         `StaticPath`.
     """
+    if adjoint not in ADJOINTS:
+        raise ValueError(f"adjoint = {adjoint!r} is invalid; choose one of {ADJOINTS}")
     dtype = model.X.dtype
     n_steps = settings.steps
     model_c = stop_gradient(model)
-    k = stop_gradient(model_c.translational_stiffness_scale()) if model.n_joints \
-        else jnp.asarray(1.0, dtype)
-    z0 = model.merge(jnp.zeros((model.n_nodes, 6), dtype))
-    step0 = jnp.asarray(1.0 / n_steps, dtype)
-    hist0 = jnp.full((settings.max_iterations + 1,), jnp.nan, dtype)
-    init = {
-        "i": jnp.int32(0), "t": jnp.zeros((), dtype), "z": z0, "dz": jnp.zeros_like(z0),
-        "dt_old": jnp.zeros((), dtype), "cuts": jnp.int32(0), "failed": jnp.zeros((), bool),
-        "Z": jnp.broadcast_to(z0, (n_steps + 1,) + z0.shape), "its": jnp.zeros(n_steps + 1, jnp.int32),
-        "res": jnp.zeros(n_steps + 1, dtype), "its_acc": jnp.int32(0), "history": hist0,
-    }
+    k = stiffness_scale(model_c)
+    s0 = initial_path_state(model_c, settings)
 
-    def cond(s):
-        return (s["i"] < n_steps) & ~s["failed"]
+    def scheduled(s, i):
+        s = _advance(model_c, k, settings, s)
+        return s, (s.z, s.iterations, s.factorizations, s.residual, _step_status(s, i))
 
-    def body(s):
-        goal = (s["i"] + 1).astype(dtype) / n_steps
-        dt = step0 / 2.0 ** s["cuts"].astype(dtype)
-        t_goal = jnp.minimum(s["t"] + dt, goal)
-        # secant predictor, unless a rotation vector jumped by 2π in the last step (see _predict)
-        use = (s["dt_old"] > 0) & ~jnp.any(jnp.abs(s["dz"]) > 3.0)
-        ratio = jnp.where(use, (t_goal - s["t"]) / jnp.where(use, s["dt_old"], 1.0), 0.0)
-        r = _load_step(model_c, s["z"] + ratio * s["dz"], t_goal, k, settings)
-        good = r.status <= ROUNDOFF
-        reached = good & (jnp.abs(t_goal - goal) <= 1e-14)
-        i_rec = s["i"] + 1
-        new = dict(s)
-        new["z"] = jnp.where(good, r.q, s["z"])
-        new["dz"] = jnp.where(good, r.q - s["z"], s["dz"])
-        new["dt_old"] = jnp.where(good, t_goal - s["t"], s["dt_old"])
-        new["t"] = jnp.where(good, t_goal, s["t"])
-        its_acc = s["its_acc"] + r.iterations
-        new["its_acc"] = jnp.where(reached, 0, its_acc)
-        new["Z"] = jnp.where(reached, s["Z"].at[i_rec].set(r.q), s["Z"])
-        new["its"] = jnp.where(reached, s["its"].at[i_rec].set(its_acc), s["its"])
-        new["res"] = jnp.where(reached, s["res"].at[i_rec].set(r.residual), s["res"])
-        new["i"] = jnp.where(reached, i_rec, s["i"])
-        cuts = jnp.where(good, jnp.where(reached, jnp.maximum(s["cuts"] - 1, 0), s["cuts"]), s["cuts"] + 1)
-        new["cuts"] = cuts
-        new["failed"] = cuts > settings.max_cuts
-        new["history"] = jnp.where(good, s["history"], r.history)
-        return new
-
-    s = jax.lax.while_loop(cond, body, init)
-    index = jnp.arange(n_steps + 1)
-    converged = index <= s["i"]
-    Z = jnp.where(converged[:, None, None], s["Z"], s["Z"][s["i"]])
-    lf = index.astype(dtype) / n_steps
-    # implicit derivatives of every stored state (the reference state z = 0 is exact)
-    t_state = jnp.where(converged, lf, lf[s["i"]])
-    Z = jax.vmap(lambda z, t: implicit_root(_static_system, z, (model, t, k)))(Z, t_state)
-    failed_at = jnp.where(s["failed"], s["t"], jnp.inf)
-    return StaticPath(load_factors=lf, z=Z, iterations=s["its"], residual=s["res"], converged=converged,
-                      k=k, failed_at=failed_at, history=s["history"])
+    s, (Z, its, nfs, res, codes) = jax.lax.scan(scheduled, s0, jnp.arange(1, n_steps + 1))
+    first = lambda a, x: jnp.concatenate([jnp.asarray(x, a.dtype)[None], a])  # noqa: E731
+    Z = jnp.concatenate([s0.z[None], Z])
+    its, nfs, res, codes = first(its, 0), first(nfs, 0), first(res, 0.0), first(codes, SUCCESS)
+    lf = jnp.arange(n_steps + 1).astype(dtype) / n_steps
+    # the steps from the failure on repeat the last converged scheduled state
+    done = codes <= ROUNDOFF
+    Z = jnp.where(done[:, None, None], Z, Z[s.i])
+    if adjoint == "implicit":
+        # implicit derivatives of every stored state (the reference state z = 0 is exact)
+        t_state = jnp.where(done, lf, lf[s.i])
+        Z = jax.vmap(lambda z, t: implicit_root(_static_system, z, (model, t, k)))(Z, t_state)
+    failed_at = jnp.where(s.failed, s.t, jnp.inf)
+    return StaticPath(load_factors=lf, z=Z, status=from_code(codes), iterations=its, factorizations=nfs,
+                      residual=res, k=k, failed_at=failed_at, history=s.history)
