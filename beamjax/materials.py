@@ -26,7 +26,10 @@ import numpy as np
 
 from ._util import concrete_value
 
-__all__ = ["AbstractMaterial", "Isotropic", "Lamina"]
+__all__ = ["AbstractMaterial", "Isotropic", "Lamina", "Strength", "STRENGTH_KEYS"]
+
+#: the strengths of a ply, in the order of :meth:`Strength.as_array`.
+STRENGTH_KEYS = ("Xt", "Xc", "Yt", "Yc", "S")
 
 
 def _as_float(x) -> jax.Array:
@@ -47,6 +50,41 @@ def _check_positive(cls: str, name: str, x) -> None:
         return
     if not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise ValueError(f"{cls}.{name} = {_fmt(v)} is invalid: need a finite value > 0")
+
+
+class Strength(eqx.Module):
+    """Strengths of a ply (force/area, each > 0; the compressive ones as magnitudes).
+
+    Args:
+        Xt, Xc: tensile and compressive strength along the fibre (direction 1).
+        Yt, Yc: tensile and compressive strength across the fibre (direction 2).
+        S: in-plane shear strength (1-2).
+
+    An isotropic material has ``Xt = Yt`` and ``Xc = Yc``. Used by the failure criteria of
+    :mod:`beamjax.recovery`; differentiable leaves like the moduli.
+    """
+
+    Xt: jax.Array
+    Xc: jax.Array
+    Yt: jax.Array
+    Yc: jax.Array
+    S: jax.Array
+
+    def __init__(self, Xt, Xc, Yt, Yc, S):
+        for name, value in zip(STRENGTH_KEYS, (Xt, Xc, Yt, Yc, S)):
+            setattr(self, name, _as_float(value))
+            _check_positive("Strength", name, getattr(self, name))
+
+    def as_array(self) -> jax.Array:
+        """(5,) ``[Xt, Xc, Yt, Yc, S]``."""
+        return jnp.stack([self.Xt, self.Xc, self.Yt, self.Yc, self.S])
+
+
+def _check_strength(cls: str, strength):
+    if strength is not None and not isinstance(strength, Strength):
+        raise ValueError(f"{cls}.strength must be a beamjax.materials.Strength or None, got "
+                         f"{type(strength).__name__}")
+    return strength
 
 
 class AbstractMaterial(eqx.Module):
@@ -70,6 +108,7 @@ class Isotropic(AbstractMaterial):
         E: Young's modulus (> 0), e.g. Pa.
         nu: Poisson ratio, ``-1 < nu < 0.5``.
         density: mass density (> 0), e.g. kg/m^3.
+        strength: optional :class:`Strength` (for the failure criteria).
 
     The shear modulus is ``G = E / (2 (1 + nu))`` (:attr:`G`); all shear stiffnesses equal ``G``.
     """
@@ -77,11 +116,13 @@ class Isotropic(AbstractMaterial):
     E: jax.Array
     nu: jax.Array
     density: jax.Array
+    strength: Strength | None
 
-    def __init__(self, E, nu, density):
+    def __init__(self, E, nu, density, strength=None):
         self.E = _as_float(E)
         self.nu = _as_float(nu)
         self.density = _as_float(density)
+        self.strength = _check_strength("Isotropic", strength)
         _check_positive("Isotropic", "E", self.E)
         _check_positive("Isotropic", "density", self.density)
         v = concrete_value(self.nu)
@@ -129,6 +170,7 @@ class Lamina(AbstractMaterial):
             isotropy in the 2-3 plane: G13 = G12).
         G23: transverse shear modulus in the 2-3 plane (> 0). **Defaults to G13** (after the G13
             default is applied), a common simplification when G23 is not measured.
+        strength: optional :class:`Strength` (for the failure criteria).
 
     (F1): ``nu21 = nu12 E2/E1``, ``Delta = 1 - nu12 nu21``, ``Q11 = E1/Delta``,
     ``Q22 = E2/Delta``, ``Q12 = nu12 E2/Delta``, ``Q66 = G12``, ``Q44 = G23``, ``Q55 = G13``.
@@ -141,8 +183,9 @@ class Lamina(AbstractMaterial):
     density: jax.Array
     G13: jax.Array
     G23: jax.Array
+    strength: Strength | None
 
-    def __init__(self, E1, E2, G12, nu12, density, G13=None, G23=None):
+    def __init__(self, E1, E2, G12, nu12, density, G13=None, G23=None, strength=None):
         self.E1 = _as_float(E1)
         self.E2 = _as_float(E2)
         self.G12 = _as_float(G12)
@@ -150,6 +193,7 @@ class Lamina(AbstractMaterial):
         self.density = _as_float(density)
         self.G13 = self.G12 if G13 is None else _as_float(G13)
         self.G23 = self.G13 if G23 is None else _as_float(G23)
+        self.strength = _check_strength("Lamina", strength)
         for name in ("E1", "E2", "G12", "G13", "G23", "density"):
             _check_positive("Lamina", name, getattr(self, name))
         e1, e2, nu = concrete_value(self.E1), concrete_value(self.E2), concrete_value(self.nu12)

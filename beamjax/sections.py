@@ -357,19 +357,41 @@ def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
         D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, T, C, T)
         return 0.5 * (D + D.T)
 
-    c_hat, c, _ = flow_wall_matrix(C)
+    c_hat = flow_wall_matrix(C)[0]
+    Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
+    D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, Psi, c_hat, Psi)
+    flow = _flow_terms(start, end, C, closed)
+    D = D + flow["G"].T @ flow["M_inv"] @ flow["G"]
+    if closed:
+        D = D + jnp.outer(flow["a"], flow["a"]) / flow["phi"]
+    return 0.5 * (D + D.T)
+
+
+def _flow_terms(start, end, C, closed: bool) -> dict:
+    """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
+    origin: ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors for an open contour),
+    ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear flow of wall w is
+    ``N_xs = q + Ā66_w t_w · μ``."""
+    L, t, _, _ = _wall_geometry(start, end)
+    xi, wts = _gauss_points(start, t, L)
+    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]
+    ones = jnp.ones_like(wts)
+    col = jnp.stack([r_n[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
+    F = _strain_fields(xi, t[:, None, :], col)  # (W,3,14)
+    _, c, a66 = flow_wall_matrix(C)
     Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
     T1 = jnp.einsum("wgk,kj->wgj", F, _T1_BASIS)  # (W,3,9) γ_xs row: [0,0,0,t2,t3,r_n,0,0,0]
-    D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, Psi, c_hat, Psi)
     M = jnp.einsum("w,w,wa,wb->ab", L, a66, t, t)
     flux = a66[:, None, None] * T1 + jnp.einsum("wa,wgaj->wgj", c, Psi)  # (W,3,9)
     G = jnp.einsum("wg,wk,wgj->kj", wts, t, flux)  # (2,9)
-    M_inv = jnp.stack([jnp.stack([M[1, 1], -M[0, 1]]), jnp.stack([-M[0, 1], M[0, 0]])])
-    D = D + G.T @ M_inv @ G / (M[0, 0] * M[1, 1] - M[0, 1] ** 2)
+    M_inv = jnp.stack([jnp.stack([M[1, 1], -M[0, 1]]), jnp.stack([-M[0, 1], M[0, 0]])]) / (
+        M[0, 0] * M[1, 1] - M[0, 1] ** 2)
+    phi = jnp.sum(L / a66)
     if closed:
-        a = jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None]) + 2.0 * A_e * _E_KAPPA1
-        D = D + jnp.outer(a, a) / phi
-    return 0.5 * (D + D.T)
+        a = jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None]) + 2.0 * _signed_area(start, end) * _E_KAPPA1
+    else:
+        a = jnp.zeros(9, C.dtype)
+    return {"a": a, "phi": phi, "G": G, "M_inv": M_inv}
 
 
 # The kernels below are jitted in two independent pieces so that eager calls run compiled programs
