@@ -37,6 +37,7 @@ from .io.hdf5 import ResultsWriter
 from ._util import is_concrete
 from ._version import __version__
 from .results import DynamicRecorder, Results, StaticRecorder, beam_ranges, joint_force_data, stack_steps
+from .recovery import beam_failure
 from .scene import Scene
 from .solvers import dynamic as _dynamic
 from .solvers import static as _static
@@ -277,8 +278,34 @@ def _traced_modal(scene, model):
 _TRACED = {"static": _traced_static, "dynamic": _traced_dynamic, "modal": _traced_modal}
 
 
+def _failure_arrays(scene, model, data) -> dict:
+    """``beams/<name>/failure/<criterion>`` (T, n_el) and its ``_wall`` and ``_ply`` locations for
+    the ``[output] failure`` criteria, from the stored states in ``data`` (numpy or traced)."""
+    criteria = scene.output_failure
+    if not criteria:
+        return {}
+    sections = scene.sections()
+    section_of = {b["name"]: b["section"] for b in scene.structure["beams"]}
+    xp = np if isinstance(next(iter(data.values())), np.ndarray) else jnp
+    out = {}
+    for b, f, n in beam_ranges(model, scene.output_beams):
+        section = sections[section_of[b]]
+        X, triads = jnp.asarray(model.X[f:f + n], jnp.float64), jnp.asarray(model.triads[f:f + n], jnp.float64)
+        fails = _failure_program(section, X, triads, jnp.asarray(data[f"beams/{b}/x"], jnp.float64),
+                                 jnp.asarray(data[f"beams/{b}/rotation"], jnp.float64), criteria)
+        for c, (index, wall, ply) in fails.items():
+            out[f"beams/{b}/failure/{c}"] = xp.asarray(index)
+            out[f"beams/{b}/failure/{c}_wall"] = xp.asarray(wall, xp.int32)
+            out[f"beams/{b}/failure/{c}_ply"] = xp.asarray(ply, xp.int32)
+    return out
+
+
+_failure_program = eqx.filter_jit(beam_failure)
+
+
 def _solve_traced(scene, model, throw):
     data, ok, message = _TRACED[scene.analysis_kind](scene, model)
+    data.update(_failure_arrays(scene, model, data))
     data.update({f"beams/{b}/X": model.X[f:f + n] for b, f, n in beam_ranges(model, scene.output_beams)})
     if throw:
         data = {key: eqx.error_if(a, ~ok, message) if jnp.issubdtype(a.dtype, jnp.inexact) else a
@@ -344,6 +371,9 @@ def solve(scene: Scene, output=None, throw: bool = True,
     try:
         with _compile_timer() as compile_seconds:
             data, status, message = _SOLVERS[kind](scene, model, sink, progress)
+            failure = _failure_arrays(scene, model, data)
+            sink.add(failure)
+            data.update(failure)
     except BaseException as e:
         if sink.writer is not None:
             sink.writer.close("interrupted", f"{type(e).__name__}: {e}")

@@ -314,3 +314,35 @@ def element_strains_of(model, q):
     q_e = q[conn].reshape(conn.shape[0], 12)
     return jax.vmap(element_strains)(X_e, E_e, q_e)
 
+
+
+def beam_failure(section: ThinWalledSection, X, triads, x, rotation, criteria) -> dict:
+    """The worst ply of every element of one beam over stored steps.
+
+    Args:
+        section: the beam's thin-walled section (its plies' materials with a strength).
+        X: (n, 3) reference node positions; triads: (n, 3, 3) reference triads of the beam.
+        x: (T, n, 3) node positions; rotation: (T, n, 3) total rotation vectors, of T states.
+        criteria: names of :data:`FAILURE_CRITERIA`.
+
+    Returns:
+        criterion -> ``(index, wall, ply)``, each (T, n − 1): the largest failure index over the
+        section at each element's centre, and the wall and ply where it is.
+    """
+    for c in criteria:
+        if c not in FAILURE_CRITERIA:
+            raise ValueError(f"criteria: {c!r} is not a criterion; valid: {', '.join(FAILURE_CRITERIA)}")
+    q = jnp.concatenate([x - X[None], rotation], axis=-1)  # (T, n, 6)
+    X_e = jnp.stack([X[:-1], X[1:]], axis=1)
+    E_e = jnp.stack([triads[:-1], triads[1:]], axis=1)
+
+    def element(xe, ee, qe):
+        rec = recover(section, element_strains(xe, ee, qe))
+        return tuple(section_failure(rec, c) for c in criteria)
+
+    def state(qs):
+        q_e = jnp.concatenate([qs[:-1], qs[1:]], axis=-1)  # (n - 1, 12)
+        return jax.vmap(element)(X_e, E_e, q_e)
+
+    out = jax.vmap(state)(q)
+    return dict(zip(criteria, out))

@@ -227,3 +227,74 @@ def test_recovery_needs_a_laminated_section_and_strengths():
         Strength(1.0, 1.0, 1.0, -1.0, 1.0)
     with pytest.raises(ValueError, match="criterion"):
         recovery.failure_index(jnp.zeros(3), jnp.ones(5), "hashin")
+
+
+def failure_scene(angles=(0.0, 0.0, 0.0, 0.0), elements=4, P=1e3):
+    return beamjax.load_scene({
+        "materials": {"g": {"kind": "lamina", **EGLASS,
+                            "strength": dict(zip(("Xt", "Xc", "Yt", "Yc", "S"), np.asarray(STRENGTH.as_array())))}},
+        "laminates": {"skin": {"material": "g", "angles": list(angles), "thickness": 0.025}},
+        "sections": {"box": {"shape": "box", "width": 1.0, "height": 1.0, "laminate": "skin"}},
+        "beams": [{"name": "b", "points": [[0, 0, 0], [10.0, 0, 0]], "elements": elements, "section": "box"}],
+        "supports": [{"at": "b:start", "fix": "all"}],
+        "loads": [{"kind": "force", "at": "b:end", "value": [0.0, 0.0, P]}],
+        "analysis": {"kind": "static", "steps": 1},
+        "output": {"failure": list(recovery.FAILURE_CRITERIA)}})
+
+
+def test_failure_output_of_a_solve_is_stored_located_and_differentiable(tmp_path):
+    """``[output] failure``: per stored step and element the worst ply of the section. [0]_4 box under
+    a tip force: at the root element the maximum-stress index is the compressed top wall's outer
+    face, |σ11| / Xc with σ11 = M c / I + the plate term (as in the M c / I test); nothing at step 0.
+    The file holds the same arrays; the Tsai–Wu index of the root is differentiable in the ply
+    angles through the traced solve (jax.grad against central differences)."""
+    import h5py
+
+    P, L, N = 1e3, 10.0, 4
+    scene = failure_scene(elements=N, P=P)
+    out = tmp_path / "f.h5"
+    res = beamjax.solve(scene, output=out)
+    fi = res["beams/b/failure/max_stress"]
+    assert fi.shape == (2, N) and np.all(fi[0] == 0)
+    E1, e = EGLASS["E1"], 0.1
+    Q11 = hand_Q(EGLASS["E1"], EGLASS["E2"], EGLASS["G12"], EGLASS["nu12"])[0, 0]
+    I = e / 2 + e / 6 + e**3 / 6
+    M = P * (L - L / (2 * N))
+    sigma = M * 0.5 / I + Q11 * M / (E1 * I) * e / 2
+    assert float(fi[1, 0]) == pytest.approx(sigma / float(STRENGTH.Xc), rel=1e-4)
+    assert res["beams/b/failure/max_stress_wall"][1, 0] == 0 and res["beams/b/failure/max_stress_ply"][1, 0] == 3
+    assert np.all(np.diff(fi[1]) < 0)  # the moment falls toward the tip
+    with h5py.File(out) as f:
+        for c in recovery.FAILURE_CRITERIA:
+            for suffix in ("", "_wall", "_ply"):
+                np.testing.assert_array_equal(f[f"beams/b/failure/{c}{suffix}"][:], res[f"beams/b/failure/{c}{suffix}"])
+
+    def root_tsai_wu(angles):
+        return beamjax.solve(scene.set("laminates.skin.angles", angles))["beams/b/failure/tsai_wu"][-1, 0]
+
+    x0 = jnp.array([10.0, -20.0, 30.0, 5.0])
+    g = np.asarray(jax.jit(jax.grad(root_tsai_wu))(x0))
+    f = jax.jit(root_tsai_wu)
+    h = 1e-3
+    fd = np.array([(float(f(x0.at[i].add(h))) - float(f(x0.at[i].add(-h)))) / (2 * h) for i in range(4)])
+    print(f"\nd(root Tsai-Wu)/d(angles) through the solve: grad {g}, FD {fd}")
+    assert np.max(np.abs(g - fd)) < 1e-5 * np.max(np.abs(fd))
+
+
+def test_failure_output_needs_strengths_and_a_loaded_state():
+    d = failure_scene().to_dict()
+    del d["materials"]["g"]["strength"]
+    with pytest.raises(beamjax.scene.SceneError, match="materials.g.strength: missing"):
+        beamjax.load_scene(d)
+    d = failure_scene().to_dict()
+    d["analysis"] = {"kind": "modal"}
+    with pytest.raises(beamjax.scene.SceneError, match="output.failure: failure indices need"):
+        beamjax.load_scene(d)
+    d = failure_scene().to_dict()
+    d["output"]["failure"] = ["tsai_wu", "tsai_wu"]
+    with pytest.raises(beamjax.scene.SceneError, match="output.failure: each value may appear only once"):
+        beamjax.load_scene(d)
+    d = failure_scene().to_dict()
+    d["materials"]["g"]["strength"]["S"] = 0.0
+    with pytest.raises(beamjax.scene.SceneError, match="materials.g.strength.S"):
+        beamjax.load_scene(d)

@@ -19,8 +19,10 @@ _CLASSICAL = {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4, "EI2": 2e4, "EI3": 3
 BASE = {
     "title": "generated",
     "materials": {"eglass": {"kind": "lamina", "E1": 53.78e9, "E2": 17.93e9, "G12": 8.96e9, "nu12": 0.25,
-                             "density": 1968.9},
-                  "steel": {"kind": "isotropic", "E": 2.1e11, "nu": 0.3, "density": 7850.0}},
+                             "density": 1968.9,
+                             "strength": {"Xt": 1.08e9, "Xc": 6.2e8, "Yt": 3.9e7, "Yc": 1.28e8, "S": 8.9e7}},
+                  "steel": {"kind": "isotropic", "E": 2.1e11, "nu": 0.3, "density": 7850.0,
+                            "strength": {"Xt": 4e8, "Xc": 4e8, "Yt": 4e8, "Yc": 4e8, "S": 2.3e8}}},
     "laminates": {"skin": {"material": "eglass", "angles": [45, -45, -45, 45], "thickness": 0.025},
                   "mixed": {"materials": ["eglass", "steel"], "angles": [0, 90], "thickness": [0.01, 0.02]}},
     "sections": {"given": {"shape": "matrix", "classical": _CLASSICAL, "mass": 1.0,
@@ -77,6 +79,8 @@ def generated_scenes():
              "masses": [{"at": "upper:end", "mass": 2.0, "inertia": np.diag([1.0, 2.0, 3.0]).tolist()}],
              "loads": LOADS, "gravity": {"g": [0, 0, -9.81]},
              "analysis": ANALYSES[i % len(ANALYSES)], "output": {"every": 2, "beams": ["upper"]}}
+        if shape in ("box", "tube", "I", "channel", "polygon") and d["analysis"]["kind"] != "modal":
+            d["output"] = {**d["output"], "failure": ["tsai_wu", "max_stress"]}
         d["beams"] = [dict(b) for b in BASE["beams"]]
         d["beams"][0]["section"] = shape
         out.append(d)

@@ -96,6 +96,11 @@ class Scene(eqx.Module):
         return self.structure["output"].get("beams", self.beam_names)
 
     @property
+    def output_failure(self) -> tuple[str, ...]:
+        """``[output] failure``: the failure criteria stored for the output beams (may be empty)."""
+        return self.structure["output"].get("failure", ())
+
+    @property
     def has_joints(self) -> bool:
         return len(self.structure["joints"]) > 0
 
@@ -329,6 +334,9 @@ class Scene(eqx.Module):
 
 def _material(s: FrozenDict, p: dict):
     cls = _materials.Lamina if s["kind"] == "lamina" else _materials.Isotropic
+    p = dict(p)
+    if "strength" in p:
+        p["strength"] = _materials.Strength(**p["strength"])
     return cls(**p)
 
 

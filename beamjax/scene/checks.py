@@ -389,6 +389,13 @@ def check_value(path: str, v, key: Key, ctx: Context, entry: Mapping) -> Any:
         if key.unique:
             _unique(path, dofs, "dof", dofs)
         return dofs
+    if t == "choices":
+        if not isinstance(v, list):
+            raise SceneError(f"{path}: expected a list of {choices_text(key.choices)}, got {quote(v)}")
+        names = tuple(choice(f"{path}[{j}]", x, key.choices) for j, x in enumerate(v))
+        if key.unique:
+            _unique(path, names, "value", v)
+        return names
     raise AssertionError(t)  # "table" keys are entries of their own (beamjax.scene.parse)
 
 
@@ -547,6 +554,44 @@ def check_entry_relations(table: str, path: str, variant, values, params, struct
     fn = _RELATIONS.get(table)
     if fn is not None:
         fn(path, variant, values, params, struct, ctx)
+
+
+_LAMINATED_SHAPES = ("box", "tube", "I", "channel", "polygon")
+
+
+def check_failure_output(struct: Mapping, params: Mapping) -> None:
+    """``[output] failure`` needs a static or dynamic analysis, stored beams of laminated
+    (thin-walled) sections and a ``strength`` for every material of their plies."""
+    criteria = struct["output"].get("failure", ())
+    if not criteria:
+        return
+    kind = struct["analysis"]["kind"]
+    if kind == "modal":
+        raise SceneError("output.failure: failure indices need stresses of a loaded state (a static or "
+                         "dynamic analysis); a modal analysis has none (its mode shapes have no scale)")
+    beams = struct["output"].get("beams", tuple(b["name"] for b in struct["beams"]))
+    laminates, sections = struct["laminates"], struct["sections"]
+    for b in struct["beams"]:
+        if b["name"] not in beams:
+            continue
+        name = b["section"]
+        sec = sections[name]
+        if sec["shape"] not in _LAMINATED_SHAPES:
+            raise SceneError(f"output.failure: beam {quote(b['name'])} has section {quote(name)} of shape "
+                             f"{quote(sec['shape'])}; failure indices need a laminated section "
+                             f"({choices_text(_LAMINATED_SHAPES)}), or leave the beam out of output.beams")
+        used = set()
+        for v in sec.values():
+            items = v.values() if isinstance(v, Mapping) else v if isinstance(v, tuple) else (v,)
+            used.update(x for x in items if isinstance(x, str) and x in laminates)
+        for lam in sorted(used):
+            mats = laminates[lam].get("materials") or (laminates[lam]["material"],)
+            for m in dict.fromkeys(mats):
+                if "strength" not in params["materials"][m]:
+                    raise SceneError(f"materials.{m}.strength: missing, and output.failure = "
+                                     f"{list(criteria)} needs it (laminate {quote(lam)} of section "
+                                     f"{quote(name)}); give strength = {{ Xt = ..., Xc = ..., Yt = ..., "
+                                     f"Yc = ..., S = ... }}")
 
 
 # ----------------------------------------------------------------------------------------------

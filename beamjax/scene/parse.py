@@ -144,6 +144,7 @@ def parse(data: Mapping) -> tuple[dict, dict]:
             if name in params:
                 params[name] = p
             struct[name] = s
+    checks.check_failure_output(struct, params)
     a = struct["analysis"]
     if a["kind"] == "dynamic":
         checks.check_time_step(a["t_end"], float(params["analysis"]["dt"]), struct["output"].get("every", 1))

@@ -18,7 +18,9 @@ import json
 from typing import Any
 
 from .. import laminate as _laminate
+from .. import materials as _materials
 from .. import model as _model
+from .. import recovery as _recovery
 from .. import sections as _sections
 from ..solvers import dynamic as _dynamic
 from ..solvers import newton as _newton
@@ -43,6 +45,7 @@ TYPES = {
     "node": "node reference",
     "node_or_ground": 'node reference or "ground"',
     "dofs": '"all", or a list of dof names',
+    "choices": "list of strings, each one of the choices",
     "table": "inline table",
 }
 
@@ -233,6 +236,17 @@ _HISTORY = Key("history", "history", "Load factor against time (dynamic) or agai
                "(static), piecewise linear; the applied load is factor x value.", shape=(None, 2),
                numeric=True, default="the factor equals the time (load factor)")
 
+_STRENGTH = Table("strength", "inline", "Ply strengths for the failure criteria (compressive "
+                   "strengths as positive magnitudes).", keys=(
+                       Key("Xt", doc="Tensile strength along the fibres (1).", **_PA, **_POSITIVE),
+                       Key("Xc", doc="Compressive strength along the fibres (1).", **_PA, **_POSITIVE),
+                       Key("Yt", doc="Tensile strength across the fibres (2).", **_PA, **_POSITIVE),
+                       Key("Yc", doc="Compressive strength across the fibres (2).", **_PA, **_POSITIVE),
+                       Key("S", doc="In-plane shear strength (1-2).", **_PA, **_POSITIVE)),
+                   required=_materials.STRENGTH_KEYS)
+_MATERIAL_STRENGTH = Key("strength", "table", "Strengths of the material, needed by `[output] failure`.",
+                         table=_STRENGTH)
+
 # analysis
 _STATIC = _static.StaticSettings
 _DYNAMIC = _dynamic.DynamicSettings
@@ -298,12 +312,14 @@ SCHEMA = (
                   Key("G13", doc="Transverse shear modulus in the 1-3 plane.", default="G12",
                       **_PA),
                   Key("G23", doc="Transverse shear modulus in the 2-3 plane.", default="G13",
-                      **_PA)),
+                      **_PA),
+                  _MATERIAL_STRENGTH),
                   required=("E1", "E2", "G12", "nu12", "density")),
               Variant("isotropic", "An isotropic material (G = E / (2 (1 + nu))).", keys=(
                   Key("E", doc="Young's modulus.", **_PA),
                   Key("nu", "number", "Poisson ratio (-1 < nu < 0.5).", numeric=True),
-                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True)),
+                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True),
+                  _MATERIAL_STRENGTH),
                   required=("E", "nu", "density"))),
           example='[materials.eglass]\nkind = "lamina"\nE1 = 53.78e9\nE2 = 17.93e9\nG12 = 8.96e9\n'
                   'G23 = 3.45e9\nnu12 = 0.25\ndensity = 1968.9\n\n[materials.steel]\n'
@@ -482,8 +498,13 @@ SCHEMA = (
         Key("every", "int", "Store every n-th step (and the last one); in a dynamic analysis n must "
             "divide the number of time steps.", lo=1, default=1),
         Key("beams", "refs", "The beams whose states are stored.", ref="beams", default="all",
-            unique=True)),
-        example='[output]\nevery = 2\nbeams = ["upper"]'),
+            unique=True),
+        Key("failure", "choices", "Failure criteria evaluated in every ply of every element of the "
+            "stored beams (static and dynamic analyses; their materials need `strength`): "
+            "beams/<name>/failure/<criterion> (T, elements), the largest index over the section, "
+            "with <criterion>_wall and <criterion>_ply locating it.", choices=_recovery.FAILURE_CRITERIA,
+            default=[], unique=True)),
+        example='[output]\nevery = 2\nbeams = ["upper"]\nfailure = ["tsai_wu"]'),
 )
 
 
@@ -526,7 +547,7 @@ def _value_text(v) -> str:
 
 
 def _valid_text(k: Key) -> str:
-    if k.type in ("choice", "dofs"):
+    if k.type in ("choice", "dofs", "choices"):
         return " | ".join(f'`"{c}"`' for c in k.choices)
     if k.type in ("ref", "refs", "ref_or_refs"):
         return f"names of `[{k.ref}.<name>]`" if k.ref != "beams" else "names of `[[beams]]`"
@@ -654,5 +675,6 @@ _TYPE_EXAMPLES = {
     "node": '`"upper:end"`, `"upper:3"`, `"upper:-1"`',
     "node_or_ground": '`"ground"`, `"upper:start"`',
     "dofs": '`"all"`, `["ux", "uy", "uz"]`',
+    "choices": '`["tsai_wu", "max_stress"]`',
     "table": "`{ center = [10, 5, 0], angle = 45 }`",
 }
