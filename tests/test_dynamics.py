@@ -231,3 +231,26 @@ def test_static_solve_builds_no_mass_and_no_multipliers(monkeypatch):
     model = build_model([BeamGeometry("b", X, tr, sec)], [Support(("b", 0))], [Load("force", [0, 0, 1e3], at=("b", -1))])
     sol = solve_static(model, StaticSettings(steps=1))
     assert sol.status == "success"
+
+
+def test_trajectory_reports_status_and_adjoint_chooses_the_cut_loop():
+    """`dynamic_trajectory` reports the common fields (per-step status, converged, message,
+    iterations, factorizations, residual); ``adjoint=None`` (step cuts allowed) and the default
+    ``adjoint="implicit"`` (no cuts) integrate the same converging steps alike."""
+    import jax.numpy as jnp
+
+    from beamjax.solvers.dynamic import dynamic_trajectory
+
+    model = pendulum_model([1.0], 2, stiff_box(1e11))
+    settings = DynamicSettings(t_end=4e-3, dt=1e-3)
+    with pytest.raises(ValueError, match="adjoint = 'unrolled' is invalid"):
+        dynamic_trajectory(model, settings, adjoint="unrolled")
+    implicit = dynamic_trajectory(model, settings)
+    cut = dynamic_trajectory(model, settings, adjoint=None)
+    sol = solve_dynamic(model, settings)
+    for tr in (implicit, cut):
+        assert np.shape(tr.converged) == (5,) and bool(jnp.all(tr.converged)) and tr.message == "converged"
+        np.testing.assert_allclose(np.asarray(model.split(tr.z)[0]), sol.q, rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(np.asarray(tr.iterations), sol.iterations)
+        np.testing.assert_array_equal(np.asarray(tr.factorizations), sol.factorizations)
+    assert sol.converged

@@ -159,3 +159,17 @@ def test_dynamic_settings_name_the_newton_key():
         DynamicSettings(t_end=1.0, dt=1e-3, newton="quasi")
     with pytest.raises(ValueError, match="analysis.refactor_after = 0 is invalid"):
         DynamicSettings(t_end=1.0, dt=1e-3, refactor_after=0)
+
+
+def test_status_vocabulary():
+    """One enumeration with its messages; codes <-> items; the converged values come first."""
+    from beamjax.solvers.status import ROUNDOFF, code, converged, from_code, message
+
+    assert [int(code(getattr(RESULTS, n))) for n in ("successful", "roundoff")] == [0, ROUNDOFF]
+    per_step = from_code(jnp.array([0, 1, 2, 4], jnp.int32))
+    np.testing.assert_array_equal(np.asarray(converged(per_step)), [True, True, False, False])
+    assert message(per_step) == "did not converge within max_iterations"  # the first failure
+    assert message(from_code(jnp.array([0, 1], jnp.int32))) == "converged"
+    assert jax.jit(lambda c: converged(from_code(c)))(jnp.int32(3)).dtype == bool
+    batched = jax.vmap(lambda c: from_code(c))(jnp.array([0, 3], jnp.int32))
+    assert bool((batched == from_code(jnp.array([0, 3], jnp.int32))).all())

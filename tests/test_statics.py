@@ -292,3 +292,57 @@ def test_follower_force_keeps_direction_in_the_material_frame(bar):
     applied = np.asarray(exp_map(q[-1, 3:]) @ jnp.array([0, 0, P]))
     np.testing.assert_allclose(-reaction, applied, rtol=1e-8, atol=1e-6 * P)
     assert abs(tip(foll)[0] - tip(dead)[0]) > 1e-3 * abs(tip(dead)[0])
+
+
+# ----------------------------------------------------------------------------------------------
+# One algorithm, two drivers: the traced path and the eager host loop; one status vocabulary
+# ----------------------------------------------------------------------------------------------
+
+
+def test_static_path_and_solve_static_agree(bar):
+    """`static_path` (a scan of `advance`) and `solve_static` (a host loop of the compiled
+    `advance`) give the same states, iterations and statuses."""
+    from beamjax.solvers.static import static_path
+    from beamjax.solvers.status import RESULTS
+
+    model = cantilever(bar, 1.0, 8, [Load("force", [0, 0, 2e5], at=("beam", -1), follower=True)])
+    settings = StaticSettings(steps=3)
+    sol = solve_static(model, settings)
+    path = static_path(model, settings)
+    assert sol.converged and bool(np.all(path.converged)) and path.message == "converged"
+    np.testing.assert_allclose(np.asarray(model.split(path.z)[0]), sol.q, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(path.iterations), sol.iterations)
+    np.testing.assert_array_equal(np.asarray(path.factorizations), sol.factorizations)
+    assert isinstance(path.status, RESULTS) and np.shape(path.converged) == (4,)
+    assert float(path.failed_at) == np.inf
+
+
+def test_static_path_reports_the_failed_step(bar):
+    """The failing scheduled step carries the Newton status, the steps after it `step_failed`,
+    and they repeat the last converged state; the eager solve names the same step."""
+    from beamjax.solvers.static import static_path
+    from beamjax.solvers.status import RESULTS, code
+
+    history = [[0.0, 0.0], [0.5, 1e-6], [0.50001, 1.0], [1.0, 1.0]]
+    model = cantilever(bar, 1.0, 8, [Load("force", [0, 0, 5e6], at=("beam", -1), history=history)])
+    settings = StaticSettings(steps=4, max_iterations=2, max_cuts=2)
+    path = static_path(model, settings)
+    codes = np.asarray(code(path.status))
+    np.testing.assert_array_equal(np.asarray(path.converged), [True, True, True, False, False])
+    assert codes[3] in (int(code(RESULTS.max_iterations)), int(code(RESULTS.nonfinite)))
+    assert codes[4] == int(code(RESULTS.step_failed))
+    assert path.message in ("did not converge within max_iterations", RESULTS[RESULTS.nonfinite])
+    np.testing.assert_array_equal(np.asarray(path.z[3]), np.asarray(path.z[2]))
+    assert 0.5 <= float(path.failed_at) < 0.75
+    sol = solve_static(model, settings)
+    assert not sol.converged and "load step 3 of 4" in sol.message and path.message in sol.message
+
+
+def test_adjoint_is_checked(bar):
+    from beamjax.solvers.static import static_path
+
+    model = cantilever(bar, 1.0, 4, [Load("force", [0, 0, 1e3], at=("beam", -1))])
+    with pytest.raises(ValueError, match="adjoint = 'unrolled' is invalid"):
+        static_path(model, StaticSettings(steps=1), adjoint="unrolled")
+    const = static_path(model, StaticSettings(steps=1), adjoint=None)
+    assert bool(np.all(const.converged))

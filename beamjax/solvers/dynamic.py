@@ -64,6 +64,13 @@ ITERATION_MATRICES = ("full", "paper")
 CHECKPOINT_ABOVE = 200  # stored steps beyond which dynamic_trajectory checkpoints its scan
 
 
+def _leaf(x) -> jax.Array:
+    """``jnp.asarray(x)``, concrete when ``x`` is (a Python float given inside a user's ``jit`` stays
+    a known value: the number of steps can be computed from it)."""
+    with jax.ensure_compile_time_eval():
+        return jnp.asarray(x)
+
+
 class DynamicSettings(eqx.Module):
     """Settings of a transient solve (SCENES.md [analysis], kind = "dynamic").
 
@@ -93,8 +100,8 @@ class DynamicSettings(eqx.Module):
 
     t_end: float = eqx.field(static=True, converter=float)
     # arrays (leaves) even when given as Python floats: a new dt or rho_inf never recompiles
-    dt: jax.Array = eqx.field(converter=jnp.asarray)
-    rho_inf: jax.Array = eqx.field(converter=jnp.asarray, default=0.9)
+    dt: jax.Array = eqx.field(converter=_leaf)
+    rho_inf: jax.Array = eqx.field(converter=_leaf, default=0.9)
     tolerance: float = eqx.field(static=True, default=1e-9, converter=float)
     max_iterations: int = eqx.field(static=True, default=20)
     max_cuts: int = eqx.field(static=True, default=4)
