@@ -7,7 +7,7 @@
     beamjax plot RESULTS.h5 -o OUT.png       # tip displacements vs time / load factor, or modes
     beamjax sweep SCENE.toml --set PATH=VALUES [--set ...] -o SWEEP.h5   # many designs (vmap)
     beamjax optimize SCENE.toml --objective "minimize DATASET[INDEX]" --vary PATH[=LO:HI] ...
-                                            # -o OPTIMIZED.toml [--starts K] (projected L-BFGS)
+                                            # [--constraint "EXPR <= V"] [--starts K] -o OPT.toml
 
 ``--set`` values: ``start:stop:num`` (a linspace) or a JSON list (of numbers, or of arrays of the
 input's shape); several ``--set`` options form the outer product (``beamjax.design.grid``). A
@@ -382,26 +382,67 @@ def _sweep(args) -> int:
 
 
 def parse_objective(text: str):
-    """``"minimize|maximize [abs(]DATASET[INDEX][)]"`` -> objective(results) to minimise."""
+    """``"minimize|maximize [abs|max|min(]DATASET[INDEX][)]"`` -> objective(results) to minimise."""
     import re
 
-    m = re.fullmatch(r"\s*(minimize|maximize)\s+(abs\()?\s*([\w/.-]+)\s*(\[[-\d,\s]*\])?\s*(\))?\s*", text)
+    m = re.fullmatch(r"\s*(minimize|maximize)\s+" + _EXPRESSION + r"\s*", text)
     if m is None or bool(m.group(2)) != bool(m.group(5)):
         raise SceneError(f"--objective {text!r}: expected \"minimize DATASET[INDEX]\" or \"maximize "
-                         f"DATASET[INDEX]\", e.g. \"maximize beams/box/rotation[-1,-1,0]\"")
-    sense, use_abs, key, index = m.group(1), bool(m.group(2)), m.group(3), m.group(4)
-    idx = tuple(int(i) for i in index.strip("[]").split(",") if i.strip()) if index else ()
+                         f"DATASET[INDEX]\" (optionally inside abs(), max() or min()), e.g. "
+                         f"\"maximize beams/box/rotation[-1,-1,0]\"")
+    sense, reduction, key, index = m.group(1), m.group(2), m.group(3), m.group(4)
+    read, _ = _reader(key, index, reduction, "--objective")
 
     def objective(results):
-        import jax.numpy as jnp
-
-        if key not in results:
-            raise SceneError(f"--objective: {key!r} is not a results dataset; datasets: {', '.join(results.keys())}")
-        v = results[key][idx]
-        v = jnp.abs(v) if use_abs else v
+        v = read(results)
         return v if sense == "minimize" else -v
 
     return objective
+
+
+_REDUCTIONS = ("abs", "max", "min")
+_EXPRESSION = r"(?:(abs|max|min)\()?\s*([\w/.-]+)\s*(\[[-\d,\s]*\])?\s*(\))?"
+
+
+def _reader(key: str, index, reduction, where: str):
+    """``results -> value`` of ``reduction(results[key][index])``."""
+    idx = tuple(int(i) for i in index.strip("[]").split(",") if i.strip()) if index else ()
+
+    def read(results):
+        import jax.numpy as jnp
+
+        if key not in results:
+            raise SceneError(f"{where}: {key!r} is not a results dataset; datasets: {', '.join(results.keys())}")
+        v = results[key][idx]
+        return {"abs": jnp.abs, "max": jnp.max, "min": jnp.min, None: lambda a: a}[reduction](v)
+
+    return read, idx
+
+
+def parse_constraint(text: str):
+    """``"[abs|max|min(]DATASET[INDEX][)] <= VALUE"`` (or ``>=``) -> a
+    :class:`~beamjax.design.Constraint`; a ``modal/...`` dataset is read from a modal solve of the
+    same design (with enough modes for the index)."""
+    import re
+
+    from .design import Constraint
+
+    m = re.fullmatch(r"\s*" + _EXPRESSION + r"\s*(<=|>=)\s*([-+.\deE]+)\s*", text)
+    if m is None or bool(m.group(1)) != bool(m.group(4)):
+        raise SceneError(f"--constraint {text!r}: expected \"DATASET[INDEX] <= VALUE\" or \">= VALUE\", "
+                         f"optionally inside abs(), max() or min(), e.g. "
+                         f"\"max(beams/spar/failure/tsai_wu[-1]) <= 1\" or \"modal/frequencies[0] >= 5\"")
+    reduction, key, index, _, sense, value = m.groups()
+    try:
+        bound = float(value)
+    except ValueError:
+        raise SceneError(f"--constraint {text!r}: {value!r} is not a number") from None
+    read, idx = _reader(key, index, reduction, "--constraint")
+    analysis = None
+    if key.startswith("modal/"):
+        analysis = {"kind": "modal", "modes": max(abs(idx[0]) + (idx[0] >= 0), 1) if idx else 6}
+    side = {"upper": bound} if sense == "<=" else {"lower": bound}
+    return Constraint(lambda results: read(results), analysis=analysis, name=text.strip(), **side)
 
 
 def _optimize(args) -> int:
@@ -409,6 +450,7 @@ def _optimize(args) -> int:
 
     scene = load_scene(args.scene)
     objective = parse_objective(args.objective)
+    constraints = [parse_constraint(c) for c in args.constraint or ()]
     variables = {}
     for spec in args.vary:
         path, _, bounds = spec.partition("=")
@@ -429,10 +471,8 @@ def _optimize(args) -> int:
     if args.starts < 1:
         raise SceneError(f"--starts {args.starts}: need an integer >= 1")
     out = optimize(scene, objective, variables, max_steps=args.max_steps, callback=report,
-                   starts=args.starts, seed=args.seed)
-    print(out.message)
-    for path, v in out.x.items():
-        print(f"  {path} = {np.round(v, 6).tolist()}")
+                   starts=args.starts, seed=args.seed, constraints=constraints)
+    print(out.report())
     if args.output:
         with open(args.output, "w") as f:
             f.write(out.scene.to_toml())
@@ -481,6 +521,9 @@ def _parser() -> argparse.ArgumentParser:
     op.add_argument("--starts", type=int, default=1,
                     help="optimise from this many starts at once: the scene's values and random ones (default 1)")
     op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    op.add_argument("--constraint", action="append", metavar='"EXPR <= VALUE"',
+                    help='an inequality constraint on a results dataset, e.g. "max(beams/b/failure/tsai_wu[-1]) '
+                         '<= 1" or "modal/frequencies[0] >= 5" (a modal solve of the design); repeatable')
     op.add_argument("-o", "--output", default=None,
                     help="write the best design as a TOML scene here (also when not converged; exit status 1 then)")
     op.set_defaults(fn=_optimize)

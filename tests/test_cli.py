@@ -5,6 +5,7 @@ import re
 import tomllib
 
 import numpy as np
+import pytest
 
 import beamjax.cli as cli
 from beamjax.io.hdf5 import read_results
@@ -290,6 +291,36 @@ def test_optimize_command_finds_the_bound_and_writes_the_scene(tmp_path, capsys)
     assert code == 0, printed
     assert float(load_scene(out).get("sections.s.classical.EI2")) == 5e4
     assert "optimised scene" in printed.out
+
+
+def test_optimize_command_with_a_constraint_stops_on_it(tmp_path, capsys):
+    """Maximise the tip deflection over EI2 in [1e4, 5e4] subject to deflection <= 1e-3: the optimum
+    is the stiffness at which the constraint is active, from the discrete closed form of the
+    one-point element, w = P L³ / (3 EI) (1 − 1/4N²) + P L / GA (P = 10, L = 2, N = 4)."""
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY)
+    out = tmp_path / "opt.toml"
+    code = cli.main(["optimize", str(scene), "--objective", "maximize beams/b/x[-1,-1,2]",
+                     "--vary", "sections.s.classical.EI2=1e4:5e4", "--constraint", "beams/b/x[-1,-1,2] <= 1e-3",
+                     "-o", str(out)])
+    printed = capsys.readouterr()
+    assert code == 0, printed
+    assert "beams/b/x[-1,-1,2] <= 1e-3: g = " in printed.out and "(active)" in printed.out
+    EI = 10 * 8 / 3 * (1 - 1 / 64) / (1e-3 - 10 * 2 / 1e6)
+    assert float(load_scene(out).get("sections.s.classical.EI2")) == pytest.approx(EI, rel=1e-5)
+
+
+def test_parse_constraint_reads_both_sides_and_modal_datasets():
+    from beamjax.scene import SceneError
+
+    c = cli.parse_constraint("max(beams/b/failure/tsai_wu[-1]) <= 0.8")
+    assert c.upper == 0.8 and c.lower is None and c.analysis is None
+    assert float(c.fn({"beams/b/failure/tsai_wu": np.array([[0.1, 0.3], [0.2, 0.7]])})) == 0.7
+    c = cli.parse_constraint("modal/frequencies[2] >= 5")
+    assert c.lower == 5.0 and c.analysis == {"kind": "modal", "modes": 3}
+    for bad in ("beams/b/x[0] < 1", "max(beams/b/x[0] <= 1", "beams/b/x[0] <= one"):
+        with pytest.raises(SceneError, match="constraint"):
+            cli.parse_constraint(bad)
 
 
 def test_parse_objective_rejects_bad_text():

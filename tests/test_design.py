@@ -325,3 +325,34 @@ def test_optimizer_rejects_bad_settings():
             optimize(scene, tip_deflection, {"laminates.skin.angles": (-90, 90)}, **kwargs)
     with pytest.raises(ValueError, match="variables"):
         optimize(scene, tip_deflection, {"laminates.skin.angles": (-90,)})
+
+
+def test_frequency_constraint_through_a_modal_solve_of_the_same_design():
+    """Maximise a cantilever's static tip deflection over EI2 in [1e4, 5e4] subject to a lowest
+    natural frequency >= f_min, read from a modal solve of the same design (Constraint(analysis=
+    "modal")): the optimum is the softest design whose first frequency equals f_min (f ∝ sqrt(EI2)
+    almost: here f_min is the frequency at EI2 = 2e4 times sqrt(1.2)). The result is checked by
+    solving the modal scene at the optimum."""
+    from beamjax.design import Constraint
+
+    base = {"sections": {"s": {"shape": "matrix", "classical": {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4,
+                                                              "EI2": 2e4, "EI3": 3e4}, "mass": 1.0,
+                               "inertia": [[2e-3, 0, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}},
+            "beams": [{"name": "b", "points": [[0, 0, 0], [2, 0, 0]], "elements": 4, "section": "s"}],
+            "supports": [{"at": "b:start", "fix": "all"}],
+            "loads": [{"kind": "force", "at": "b:end", "value": [0.0, 0.0, 10.0]}],
+            "analysis": {"kind": "static", "steps": 1}}
+    scene = load_scene(base)
+    modal = load_scene({**base, "analysis": {"kind": "modal", "modes": 2}})
+    f_min = float(beamjax.solve(modal)["modal/frequencies"][0]) * np.sqrt(1.2)
+    out = optimize(scene, lambda r: -r["beams/b/x"][-1, -1, 2], {"sections.s.classical.EI2": (1e4, 5e4)},
+                   constraints=[Constraint(lambda r: r["modal/frequencies"][0], lower=f_min,
+                                           analysis={"kind": "modal", "modes": 2}, name="f1")],
+                   mode="forward")
+    EI = float(out.x["sections.s.classical.EI2"])
+    f1 = float(beamjax.solve(modal.set("sections.s.classical.EI2", EI))["modal/frequencies"][0])
+    print(f"\nEI2* = {EI:.6g} (f1 = {f1:.8g} Hz, f_min = {f_min:.8g} Hz); {out.report()}")
+    assert out.converged and out.active["f1"]
+    assert f1 == pytest.approx(f_min, rel=1e-6)
+    # sqrt(EI2) scaling up to the shear flexibility (EI2 / (GA3 L²) = 0.005 shifts it by 0.5 %)
+    assert EI == pytest.approx(2.4e4, rel=1e-2)

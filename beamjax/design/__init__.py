@@ -15,8 +15,8 @@ Pure functions of scenes and arrays: no files (``beamjax.io`` and the CLI write 
 """
 
 from .gradients import forward_value_and_grad, set_many, value_and_grad
-from .optimize import OptimizeResult, OptimizeRun, Variable, optimize
+from .optimize import Constraint, OptimizeResult, OptimizeRun, Variable, optimize
 from .sweep import SweepResult, Sweeper, grid, sweep
 
-__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "optimize", "Variable",
+__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "optimize", "Variable", "Constraint",
            "OptimizeResult", "OptimizeRun", "sweep", "Sweeper", "SweepResult", "grid"]

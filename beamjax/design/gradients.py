@@ -17,7 +17,7 @@ from .._config import solver_jit
 from ..api import solve
 from ..scene import Scene
 
-__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "objective_function"]
+__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "objective_function", "converged"]
 
 
 def set_many(scene: Scene, values: Mapping[str, jax.Array]) -> Scene:
@@ -25,6 +25,15 @@ def set_many(scene: Scene, values: Mapping[str, jax.Array]) -> Scene:
     for path, value in values.items():
         scene = scene.set(path, value)
     return scene
+
+
+def converged(results) -> jax.Array:
+    """() bool: every stored step of a traced solve converged (and a modal solve's frequencies
+    are finite)."""
+    ok = jnp.all(results.data["solver/converged"]) if "solver/converged" in results.data else jnp.asarray(True)
+    if "modal/frequencies" in results.data:
+        ok = ok & jnp.all(jnp.isfinite(results.data["modal/frequencies"]))
+    return ok
 
 
 def objective_function(scene: Scene, objective: Callable, to_scene: Callable = lambda x: x,
@@ -45,8 +54,7 @@ def objective_function(scene: Scene, objective: Callable, to_scene: Callable = l
         if out.shape != ():
             raise ValueError(f"objective: must return a scalar, got an array of shape {out.shape}")
         if failed_value is not None:
-            ok = jnp.all(results["solver/converged"])
-            out = jnp.where(ok, out, jnp.asarray(failed_value, out.dtype))
+            out = jnp.where(converged(results), out, jnp.asarray(failed_value, out.dtype))
         return out
 
     return f

@@ -47,9 +47,10 @@ evaluations of a compiled objective.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import re
 import time
-from typing import Callable, Mapping, Optional, Union
+from typing import Callable, Mapping, Optional, Sequence, Union
 
 import equinox as eqx
 import jax
@@ -59,10 +60,11 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 from .._config import solver_jit
+from ..api import solve
 from ..scene import Scene
-from .gradients import gradient_transform, objective_function, set_many
+from .gradients import converged as all_converged, set_many
 
-__all__ = ["optimize", "Variable", "OptimizeResult", "OptimizeRun", "PLY_ANGLE_PERIOD"]
+__all__ = ["optimize", "Variable", "Constraint", "OptimizeResult", "OptimizeRun", "PLY_ANGLE_PERIOD"]
 
 PLY_ANGLE_PERIOD = 180.0
 """Period of a ply angle in degrees: θ and θ + 180° describe the same ply."""
@@ -97,30 +99,68 @@ class Variable:
     scale: Union[float, np.ndarray, None] = None
 
 
+@dataclasses.dataclass(frozen=True)
+class Constraint:
+    """An inequality constraint ``lower <= fn(results, scene) <= upper`` (one side given).
+
+    Attributes:
+        fn: ``fn(results, scene) -> scalar or array`` (each element constrained), or
+            ``fn(results)``; ``scene`` is the scene of the design being evaluated (e.g. for its
+            section masses: ``scene.sections()["box"].mass()[0]``).
+        upper, lower: the bound (exactly one).
+        analysis: None: ``fn`` reads the results of the optimised scene's own solve; a table such
+            as ``{"kind": "modal", "modes": 2}`` (or the string "modal"): ``fn`` reads the results
+            of the same design solved with this ``[analysis]`` instead (a natural frequency bound
+            alongside a static objective).
+        scale: the constraint's typical size (default: ``|bound|``, else ``max(|fn| at the start, 1)``);
+            the constraint enters the method as ``(fn − upper) / scale`` (or ``(lower − fn) / scale``).
+        name: a label for reports (default ``"constraint <i>"``).
+    """
+
+    fn: Callable
+    upper: Optional[float] = None
+    lower: Optional[float] = None
+    analysis: Union[Mapping, str, None] = None
+    scale: Optional[float] = None
+    name: str = ""
+
+
 class OptimizeRun(eqx.Module):
     """One start's run.
 
     Attributes:
-        x: name -> the best design of this run (numpy; the last accepted iterate).
-        history: (iterations + 1,) objective per accepted iterate, the start first; non-increasing.
-        grad_norm: (iterations + 1,) ‖projected gradient‖∞ in scaled variables per iterate.
+        x: name -> the best design of this run (numpy): the last accepted iterate without
+            constraints; with constraints the feasible iterate of lowest objective (the least
+            infeasible one when none is feasible).
+        history: (iterations + 1,) objective per accepted iterate, the start first (non-increasing
+            without constraints).
+        grad_norm: (iterations + 1,) ‖projected gradient‖∞ of the minimised function (the objective,
+            or the augmented Lagrangian) in scaled variables per iterate.
         x_history: name -> (iterations + 1, ...) the iterates.
-        converged: whether the run ended at a verified first-order point (see module docstring).
+        constraint_history: (iterations + 1, m) the constraints ``g`` per iterate (``g <= 0``
+            feasible, in their own units: ``fn − upper`` or ``lower − fn``); m = 0 without.
+        converged: whether the run ended at a verified first-order point (with constraints: of the
+            augmented Lagrangian, feasible and complementary; see the module docstring).
         message: how it stopped.
         evaluations: objective evaluations (line-search trials and verification probes).
         gradients: gradient evaluations (one per iteration).
         escapes: how many times a stationary point that is not a minimum was left.
+        multipliers: (m,) Lagrange multipliers of the scaled constraints at the end.
+        best: index of ``x`` in the history.
     """
 
     x: dict
     history: np.ndarray
     grad_norm: np.ndarray
     x_history: dict
+    constraint_history: np.ndarray
+    multipliers: np.ndarray
     converged: bool = eqx.field(static=True)
     message: str = eqx.field(static=True)
     evaluations: int = eqx.field(static=True)
     gradients: int = eqx.field(static=True)
     escapes: int = eqx.field(static=True)
+    best: int = eqx.field(static=True)
 
 
 class OptimizeResult(eqx.Module):
@@ -130,7 +170,10 @@ class OptimizeResult(eqx.Module):
         scene: the scene with the best design set (``scene.to_toml()`` writes it out).
         x: name -> the best design (numpy).
         history, grad_norm, x_history: of the best run (see :class:`OptimizeRun`).
-        converged: whether the best run converged (a verified first-order minimum).
+        constraints: name -> the constraint's value ``g`` at the best design (``<= 0`` feasible).
+        active: name -> whether the constraint is active there (``|g| <= ctol · scale``, or a
+            positive multiplier).
+        converged: whether the best run converged.
         message: how the best run stopped, with its objective from start to end.
         seconds: wall time (compilation included).
         runs: every start's :class:`OptimizeRun`, in the order of the starts.
@@ -143,10 +186,21 @@ class OptimizeResult(eqx.Module):
     grad_norm: np.ndarray
     x_history: dict
     runs: tuple
+    constraints: dict
+    active: dict
     converged: bool = eqx.field(static=True)
     message: str = eqx.field(static=True)
     seconds: float = eqx.field(static=True)
     best: int = eqx.field(static=True)
+
+    def report(self) -> str:
+        """The outcome in words: the message, the design, every constraint and whether active."""
+        lines = [self.message]
+        lines += [f"  {p} = {np.round(np.asarray(v), 6).tolist()}" for p, v in self.x.items()]
+        for name, g in self.constraints.items():
+            state = "active" if self.active[name] else ("satisfied" if g <= 0 else "VIOLATED")
+            lines.append(f"  {name}: g = {g:.6g} ({state})")
+        return "\n".join(lines)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,16 +319,18 @@ def _two_loop(q, S, Y, valid):
 
 def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool, initial_step: float,
                max_backtracks: int):
-    """The step of one start: value and gradient at z, a direction, the projected line search.
+    """The step of one start: merit value and gradient at z, a direction, the projected line search.
 
-    Returns ``step(state) -> (state', info)`` with info: f, ‖P∇f‖∞ at z, the next iterate, the
-    line-search outcome (0: quasi-Newton direction accepted, 1: steepest descent accepted, 2: no
-    decrease found) and the number of trials.
+    ``fz(z, p)`` is the merit (the objective, or the augmented Lagrangian with parameters p);
+    ``vgz(z, p) -> (F, ∇F, (f, g))`` adds the objective and constraints at z. Returns
+    ``step(state, p) -> (state', info)`` with info: F, ‖P∇F‖∞, f and g at z, the line-search outcome
+    (0: quasi-Newton direction accepted, 1: steepest descent accepted, 2: no decrease found) and the
+    number of trials.
     """
     lower, upper = jnp.asarray(space.lower), jnp.asarray(space.upper)
 
-    def step(st: _State):
-        f, g = vgz(st.z)
+    def step(st: _State, p):
+        f, g, aux = vgz(st.z, p)
         # memory update with the step that led here (wrapping does not change s: it is carried)
         y = g - st.g_prev
         sy = jnp.dot(st.s_prev, y)
@@ -292,8 +348,8 @@ def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool
             d = jnp.where(jnp.any(valid), d, d_sd)
             opt_state = st.opt_state
         else:
-            x, gx = space.to_x(st.z), space.to_x(g / space.scale ** 2)  # to_x multiplies by scale: ∇_x f = ∇_z f / scale
-            kwargs = dict(value=f, grad=gx, value_fn=lambda xx: fz(ravel_pytree(xx)[0] / space.scale)) \
+            x, gx = space.to_x(st.z), space.to_x(g / space.scale ** 2)  # to_x multiplies by scale
+            kwargs = dict(value=f, grad=gx, value_fn=lambda xx: fz(ravel_pytree(xx)[0] / space.scale, p)) \
                 if extra_args else {}
             updates, opt_state = opt.update(gx, st.opt_state, x, **kwargs)
             d = jnp.where(held, 0.0, ravel_pytree(updates)[0] / space.scale)
@@ -305,7 +361,7 @@ def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool
         def trial(alpha, phase):
             direction = jnp.where(phase == 0, d, d_sd)
             zt = space.project(st.z + alpha * direction)
-            ft = fz(zt)
+            ft = fz(zt, p)
             predicted = jnp.dot(g, zt - st.z)
             ok = jnp.isfinite(ft) & (ft < f) & (predicted < 0) & (ft <= f + _C1 * predicted)
             # decrease against its linear prediction: near 1 (or above) the step is far too short
@@ -346,7 +402,7 @@ def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool
         new = _State(z=jnp.where(ok, space.wrap(zt), st.z), s_prev=zt - st.z, g_prev=g, has_prev=ok,
                      S=jnp.where(reset, 0.0, S), Y=jnp.where(reset, 0.0, Y),
                      valid=jnp.where(reset, False, valid), active=st.active, opt_state=opt_state)
-        return new, (f, pg_inf, outcome, total)
+        return new, (f, pg_inf, aux[0], aux[1], outcome, total)
 
     return step
 
@@ -377,19 +433,109 @@ def _starts(x0: dict, space: _Space, z0: np.ndarray, starts, seed: int) -> np.nd
     return np.concatenate([z0[None], lo + u * width])
 
 
+def _constraint_scenes(scene: Scene, constraints) -> list:
+    """Per constraint: None (the optimised scene's own solve) or the scene with its ``analysis``."""
+    from ..scene import load_scene
+
+    out = []
+    for i, c in enumerate(constraints):
+        if not isinstance(c, Constraint):
+            raise ValueError(f"constraints[{i}]: expected a beamjax.design.Constraint, got {type(c).__name__}")
+        if (c.upper is None) == (c.lower is None):
+            raise ValueError(f"constraints[{i}]: give exactly one of upper and lower")
+        if c.scale is not None and not c.scale > 0:
+            raise ValueError(f"constraints[{i}]: scale = {c.scale!r}; need a number > 0")
+        if c.analysis is None:
+            out.append(None)
+            continue
+        d = scene.to_dict()
+        d["analysis"] = {"kind": c.analysis} if isinstance(c.analysis, str) else dict(c.analysis)
+        if d["analysis"].get("kind") == "modal":
+            d.get("output", {}).pop("failure", None)
+        out.append(load_scene(d))
+    return out
+
+
+def _call(fn: Callable, results, scene):
+    """``fn(results, scene)``, or ``fn(results)`` for a one-argument function."""
+    try:
+        n = len([p for p in inspect.signature(fn).parameters.values()
+                 if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)])
+    except (TypeError, ValueError):
+        n = 2
+    return fn(results) if n == 1 else fn(results, scene)
+
+
+def _evaluator(scene: Scene, objective: Callable, constraints, scenes, to_scene: Callable) -> Callable:
+    """``x -> (f, gs)``: the objective and, per constraint, its values ``g`` (flattened, ``<= 0``
+    feasible) of the design x; all infinite when a solve failed."""
+    def evaluate(x):
+        values = to_scene(x)
+        own = set_many(scene, values)
+        results = solve(own, throw=False)
+        ok = all_converged(results)
+        f = jnp.asarray(objective(results))
+        if f.shape != ():
+            raise ValueError(f"objective: must return a scalar, got an array of shape {f.shape}")
+        gs = []
+        for c, csc in zip(constraints, scenes):
+            if csc is None:
+                r, s = results, own
+            else:
+                s = set_many(csc, values)
+                r = solve(s, throw=False)
+                ok = ok & all_converged(r)
+            v = jnp.ravel(jnp.asarray(_call(c.fn, r, s), f.dtype))
+            gs.append(v - c.upper if c.upper is not None else c.lower - v)
+        return jnp.where(ok, f, jnp.inf), tuple(jnp.where(ok, g, jnp.inf) for g in gs)
+
+    return evaluate
+
+
+def _merit(f, g, lam, mu, f_scale, g_scale):
+    """The function minimised: f without constraints; with them the augmented Lagrangian (PHR) of
+    the scaled problem, ``f / f_scale + Σ_j (max(0, λ_j + μ c_j)² − λ_j²) / (2μ)``, c = g / g_scale."""
+    if g.shape[-1] == 0:
+        return f
+    c = g / g_scale
+    return f / f_scale + jnp.sum((jnp.maximum(0.0, lam + mu * c) ** 2 - lam**2) / (2.0 * mu), axis=-1)
+
+
+def _value_grad_aux(fn: Callable, mode: str) -> Callable:
+    """``(z, p) -> (F, ∇_z F, aux)`` of ``fn(z, p) -> (F, aux)``, by reverse or forward mode."""
+    if mode not in ("reverse", "forward"):
+        raise ValueError(f"mode = {mode!r}: choose 'reverse' (any number of variables) or 'forward' "
+                         f"(few variables)")
+    if mode == "reverse":
+        def vg(z, p):
+            (F, aux), grad = jax.value_and_grad(fn, has_aux=True)(z, p)
+            return F, grad, aux
+        return vg
+
+    def vg(z, p):
+        basis = jnp.eye(z.size, dtype=z.dtype)
+        (F, aux), (dF, _) = jax.vmap(lambda t: jax.jvp(lambda y: fn(y, p), (z,), (t,)))(basis)
+        return F[0], dF, jax.tree_util.tree_map(lambda a: a[0], aux)
+
+    return vg
+
+
 def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
              optimizer: Optional[optax.GradientTransformation] = None, max_steps: int = 100,
              rtol: float = 1e-10, gtol: float = 1e-6, callback: Optional[Callable] = None,
              design: Optional[Callable] = None, start: Optional[Mapping] = None,
              mode: str = "reverse", starts: Union[int, Mapping] = 1, seed: int = 0,
+             constraints: Sequence[Constraint] = (), ctol: float = 1e-6, max_outer: int = 20,
              memory: int = 10, initial_step: float = 0.1, max_backtracks: int = 30,
              verify: bool = True, probe: float = 1e-3, probe_tol: float = 1e-8,
              max_escapes: int = 3) -> OptimizeResult:
-    """Minimise ``objective(solve(scene with x))`` over the design variables ``x``.
+    """Minimise ``objective(solve(scene with x))`` over the design variables ``x``, subject to
+    optional inequality constraints.
 
     The method is stated in the docstring of :mod:`beamjax.design.optimize`: a projected L-BFGS
     with a projected sufficient-decrease line search, periodic variables wrapped (never clipped),
-    first-order points verified by probes, K starts optimised at once.
+    first-order points verified by probes, K starts optimised at once; constraints by an augmented
+    Lagrangian whose bound-constrained subproblems that L-BFGS solves.
 
     Args:
         scene: the starting design (the variables' current values are the first start).
@@ -402,10 +548,11 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
             search direction instead (in the unscaled variables; optimisers whose ``update`` takes
             ``value``, ``grad`` and ``value_fn`` get them); the projected line search and the
             stopping tests are the same.
-        max_steps: iteration limit per start.
+        max_steps: iteration limit per start (per outer iteration with constraints).
         rtol: a start stops (not converged) when its objective changes by less than
             ``rtol · max(|f|, |f⁰|)`` twice in a row.
-        gtol: first-order test ``‖P∇_z f‖∞ ≤ gtol · max(|f|, |f⁰|)`` (z: the scaled variables).
+        gtol: first-order test ``‖P∇_z F‖∞ ≤ gtol · max(|F|, |F⁰|)`` (z: the scaled variables; F the
+            objective, or the augmented Lagrangian).
         callback: optional ``callback(k, values, x)`` after every iteration: ``values`` (K,) the
             starts' objectives, ``x`` name -> (K, ...) their iterates.
         design: optional map from the variables to scene inputs, ``design(x) -> {path: value}``,
@@ -417,6 +564,9 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
             :func:`~beamjax.design.value_and_grad`).
         starts: K (the first start plus K − 1 random ones: uniform in the box or over a period,
             else within ±scale/2 of the start; ``seed`` fixes them) or name -> (K, ...) arrays.
+        constraints: :class:`Constraint` s, ``lower <= fn(results, scene) <= upper``.
+        ctol: feasibility and complementarity tolerance of the scaled constraints.
+        max_outer: augmented-Lagrangian (multiplier) updates at most.
         memory: L-BFGS memory (pairs).
         initial_step: the steepest-descent step's largest component, in scaled variables.
         max_backtracks: halvings of the step per search direction.
@@ -432,16 +582,18 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     if not names:
         raise ValueError("variables: name at least one numeric key path to optimise, e.g. "
                          "{'laminates.skin.angles': (-90, 90)}")
-    for key, value, minimum in (("max_steps", max_steps, 0), ("memory", memory, 1),
+    for key, value, minimum in (("max_steps", max_steps, 0), ("memory", memory, 1), ("max_outer", max_outer, 1),
                                 ("max_backtracks", max_backtracks, 1), ("max_escapes", max_escapes, 0)):
         if int(value) != value or value < minimum:
             raise ValueError(f"{key} = {value!r}: need an integer >= {minimum}")
-    for key, value in (("gtol", gtol), ("rtol", rtol), ("probe_tol", probe_tol)):
+    for key, value in (("gtol", gtol), ("rtol", rtol), ("probe_tol", probe_tol), ("ctol", ctol)):
         if not value >= 0:
             raise ValueError(f"{key} = {value!r}: need a number >= 0")
     for key, value in (("initial_step", initial_step), ("probe", probe)):
         if not value > 0:
             raise ValueError(f"{key} = {value!r}: need a number > 0")
+    constraints = list(constraints)
+    scenes = _constraint_scenes(scene, constraints)
     start = {} if start is None else dict(start)
     x0 = {}
     for p in names:
@@ -456,22 +608,43 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     Z0 = _starts(x0, space, z0, starts, seed)
     K, n = Z0.shape
     to_scene = (lambda x: x) if design is None else design
+    evaluate_parts = _evaluator(scene, objective, constraints, scenes, to_scene)
 
-    fx = objective_function(scene, objective, to_scene, failed_value=np.inf)
-    vgx = gradient_transform(fx, mode)
+    def evaluate(x):
+        f, gs = evaluate_parts(x)
+        return f, (jnp.concatenate(gs) if gs else jnp.zeros((0,), f.dtype))
 
-    def fz(z):
-        return fx(space.to_x(z))
+    evaluate_z = solver_jit(lambda z: evaluate_parts(space.to_x(z)), jax.jit)
 
-    def vgz(z):
-        value, gx = vgx(space.to_x(z))
-        return value, ravel_pytree(gx)[0] * space.scale
+    def evaluate_flat(z):
+        f, gs = evaluate_z(z)
+        return np.asarray(f), (np.concatenate([np.asarray(g) for g in gs]) if gs else np.zeros(0))
+
+    # scales of the merit, from the first start (the same merit for every start)
+    f0, parts0 = evaluate_z(jnp.asarray(Z0[0]))
+    f0 = np.asarray(f0)
+    sizes = [int(np.size(g)) for g in parts0]
+    g0 = np.concatenate([np.asarray(g) for g in parts0]) if parts0 else np.zeros(0)
+    m = g0.size
+    labels = [c.name or f"constraint {i}" for i, c in enumerate(constraints)]
+    bounds = np.concatenate([np.full(k, c.upper if c.upper is not None else c.lower, float)
+                             for k, c in zip(sizes, constraints)]) if m else np.zeros(0)
+    given = np.concatenate([np.full(k, np.nan if c.scale is None else c.scale, float)
+                            for k, c in zip(sizes, constraints)]) if m else np.zeros(0)
+    start_value = g0 + (bounds if m else 0.0)  # fn at the start, either side
+    g_scale = np.where(np.isfinite(given), given, np.where(bounds != 0, np.abs(bounds),
+                                                           np.maximum(np.abs(start_value), 1.0)))
+    f_scale = max(abs(float(f0)), 1e-300) if np.isfinite(f0) else 1.0
+
+    def merit_z(z, p):
+        f, g = evaluate(space.to_x(z))
+        return _merit(f, g, p[0], p[1], f_scale, g_scale), (f, g)
 
     opt = optimizer
     extra_args = isinstance(opt, optax.GradientTransformationExtraArgs)
-    step = _make_step(fz, vgz, space, opt, extra_args, initial_step, int(max_backtracks))
+    step = _make_step(lambda z, p: merit_z(z, p)[0], _value_grad_aux(merit_z, mode), space, opt, extra_args,
+                      initial_step, int(max_backtracks))
     batched_step = solver_jit(jax.vmap(step), jax.jit)
-    probe_f = solver_jit(fz, jax.jit)
 
     opt_state = None
     if opt is not None:
@@ -479,118 +652,186 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     state = _State(z=jnp.asarray(Z0), s_prev=jnp.zeros((K, n)), g_prev=jnp.zeros((K, n)),
                    has_prev=jnp.zeros(K, bool), S=jnp.zeros((K, memory, n)), Y=jnp.zeros((K, memory, n)),
                    valid=jnp.zeros((K, memory), bool), active=jnp.ones(K, bool), opt_state=opt_state)
-
-    hist = [[] for _ in range(K)]
-    gn = [[] for _ in range(K)]
-    zs = [[] for _ in range(K)]
-    done = [None] * K  # (converged, message) once a start stops
-    quiet = np.zeros(K, int)
-    evals = np.zeros(K, int)
-    grads = np.zeros(K, int)
-    escapes = np.zeros(K, int)
+    lam, mu = np.zeros((K, m)), np.full(K, 10.0)
+    rec = {key: [[] for _ in range(K)] for key in ("f", "g", "F", "pg", "z")}
+    counts = {key: np.zeros(K, int) for key in ("evals", "grads", "escapes")}
+    final = [None] * K  # (converged, message) once a start has finished every outer iteration
     rng = np.random.default_rng(seed + 1)
+    prev_violation = np.full(K, np.inf)
     k = 0
-    while True:
-        new_state, (f, pg_inf, outcome, trials) = batched_step(state)
-        f, pg_inf, outcome, trials = (np.asarray(a) for a in (f, pg_inf, outcome, trials))
-        z_now = np.asarray(state.z)
-        restart = {}
+    for outer in range(max_outer if m else 1):
+        inner = [None] * K
         for j in range(K):
-            if done[j] is not None:
-                continue
-            grads[j] += 1
-            evals[j] += int(trials[j])
-            hist[j].append(float(f[j])), gn[j].append(float(pg_inf[j])), zs[j].append(z_now[j])
-            ref = max(abs(hist[j][-1]), abs(hist[j][0]))
-            if not np.isfinite(f[j]):
-                done[j] = (False, f"the objective is not finite at iterate {k}: {f[j]} (a failed solve or "
-                                  f"an objective that is not finite there)")
-                continue
-            if pg_inf[j] <= gtol * ref:
-                if not verify:
-                    done[j] = (True, f"first-order point (projected gradient {pg_inf[j]:.3g} <= gtol · |f|) "
-                                     f"after {k} iterations")
+            if final[j] is not None:
+                inner[j] = final[j]
+        F_start = [None] * K
+        quiet = np.zeros(K, int)
+        steps = 0
+        params = (jnp.asarray(lam), jnp.asarray(mu))
+        state = eqx.tree_at(lambda s: s.active, state, jnp.asarray([d is None for d in inner]))
+        while any(d is None for d in inner):
+            new_state, (F, pg_inf, f, g, outcome, trials) = batched_step(state, params)
+            F, pg_inf, f, g, outcome, trials = (np.asarray(a) for a in (F, pg_inf, f, g, outcome, trials))
+            z_now = np.asarray(state.z)
+            restart = {}
+            for j in range(K):
+                if inner[j] is not None:
                     continue
-                zp, fp, n_probes = _probe(probe_f, space, z_now[j], probe, rng)
-                evals[j] += n_probes
-                if fp is not None and fp < f[j] - probe_tol * ref:
-                    if escapes[j] >= max_escapes:
-                        done[j] = (False, f"stationary point that is not a minimum at iterate {k} (a probe "
-                                          f"is lower by {f[j] - fp:.3g}); {max_escapes} escapes already made")
+                counts["grads"][j] += 1
+                counts["evals"][j] += int(trials[j])
+                for key, v in (("f", float(f[j])), ("g", g[j]), ("F", float(F[j])), ("pg", float(pg_inf[j])),
+                               ("z", z_now[j])):
+                    rec[key][j].append(v)
+                if F_start[j] is None:
+                    F_start[j] = float(F[j])
+                ref = max(abs(float(F[j])), abs(F_start[j]))
+                if not np.isfinite(F[j]):
+                    inner[j] = (False, f"the objective is not finite at iterate {k}: {f[j]} (a failed solve "
+                                       f"or an objective that is not finite there)")
+                elif pg_inf[j] <= gtol * ref:
+                    if not verify:
+                        inner[j] = (True, f"first-order point (projected gradient {pg_inf[j]:.3g} <= gtol · "
+                                          f"|f|) after {k} iterations")
                         continue
-                    escapes[j] += 1
-                    restart[j] = zp  # leave the saddle or maximum from the lowest probe
-                    continue
-                done[j] = (True, f"verified minimum after {k} iterations (projected gradient "
-                                 f"{pg_inf[j]:.3g} <= gtol · |f|; no lower probe)"
-                           + (f"; left {escapes[j]} stationary point(s) that were not minima" if escapes[j] else ""))
-                continue
-            if outcome[j] == 2:
-                done[j] = (False, f"no decrease found along the projected quasi-Newton or steepest-descent "
-                                  f"path at iterate {k}, with projected gradient {pg_inf[j]:.3g} > gtol · |f| = "
-                                  f"{gtol * ref:.3g} (the objective may be noisy at this scale: loosen gtol, or "
-                                  f"tighten the solver tolerance)")
-                continue
-            small = len(hist[j]) > 1 and abs(hist[j][-1] - hist[j][-2]) <= rtol * ref
-            quiet[j] = quiet[j] + 1 if small else 0
-            if quiet[j] >= 2:
-                done[j] = (False, f"the objective stalled (two changes below rtol · |f|) at iterate {k}, "
-                                  f"projected gradient {pg_inf[j]:.3g} > gtol · |f| = {gtol * ref:.3g}")
-                continue
-            if k == max_steps:
-                done[j] = (False, f"stopped after max_steps = {max_steps} iterations, projected gradient "
-                                  f"{pg_inf[j]:.3g} > gtol · |f| = {gtol * ref:.3g}")
-        if callback is not None:
-            callback(k, np.asarray([h[-1] for h in hist]),
-                     {p: np.stack([np.asarray(space.to_x(zs[j][-1])[p]) for j in range(K)]) for p in names})
-        if all(d is not None for d in done) or k == max_steps:
+                    zp, Fp, n_probes = _probe(lambda z: _merit(*evaluate_flat(z), lam[j], mu[j], f_scale, g_scale),
+                                              space, z_now[j], probe, rng)
+                    counts["evals"][j] += n_probes
+                    if Fp is not None and Fp < F[j] - probe_tol * ref:
+                        if counts["escapes"][j] >= max_escapes:
+                            inner[j] = (False, f"stationary point that is not a minimum at iterate {k} (a "
+                                               f"probe is lower by {F[j] - Fp:.3g}); {max_escapes} escapes "
+                                               f"already made")
+                        else:
+                            counts["escapes"][j] += 1
+                            restart[j] = zp  # leave the saddle or maximum from the lowest probe
+                        continue
+                    inner[j] = (True, f"verified minimum after {k} iterations (projected gradient "
+                                      f"{pg_inf[j]:.3g} <= gtol · |f|; no lower probe)"
+                                + (f"; left {counts['escapes'][j]} stationary point(s) that were not "
+                                   f"minima" if counts["escapes"][j] else ""))
+                elif outcome[j] == 2:
+                    inner[j] = (False, f"no decrease found along the projected quasi-Newton or steepest-"
+                                       f"descent path at iterate {k}, with projected gradient {pg_inf[j]:.3g} "
+                                       f"> gtol · |f| = {gtol * ref:.3g} (the objective may be noisy at this "
+                                       f"scale: loosen gtol, or tighten the solver tolerance)")
+                else:
+                    Fh = rec["F"][j]
+                    small = steps > 0 and abs(Fh[-1] - Fh[-2]) <= rtol * ref
+                    quiet[j] = quiet[j] + 1 if small else 0
+                    if quiet[j] >= 2:
+                        inner[j] = (False, f"the objective stalled (two changes below rtol · |f|) at "
+                                           f"iterate {k}, projected gradient {pg_inf[j]:.3g} > gtol · |f| = "
+                                           f"{gtol * ref:.3g}")
+                    elif steps == max_steps:
+                        inner[j] = (False, f"stopped after max_steps = {max_steps} iterations, projected "
+                                           f"gradient {pg_inf[j]:.3g} > gtol · |f| = {gtol * ref:.3g}")
+            if callback is not None:
+                callback(k, np.asarray([r[-1] for r in rec["f"]]),
+                         {p: np.stack([np.asarray(space.to_x(rec["z"][j][-1])[p]) for j in range(K)])
+                          for p in names})
+            if all(d is not None for d in inner):
+                break
+            # the next state: stopped starts keep theirs; escaping starts restart from their probe
+            active = np.asarray([d is None for d in inner])
+            keep = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(jnp.reshape(jnp.asarray(active), (K,) + (1,) * (jnp.ndim(a) - 1)), a, b),
+                new_state, state)
+            for j, zp in restart.items():
+                keep = eqx.tree_at(lambda s: (s.z, s.has_prev, s.valid), keep,
+                                   (keep.z.at[j].set(zp), keep.has_prev.at[j].set(False),
+                                    keep.valid.at[j].set(False)))
+            state = eqx.tree_at(lambda s: s.active, keep, jnp.asarray(active))
+            k += 1
+            steps += 1
+        if not m:
+            final = inner
             break
-        # the next state: stopped starts keep theirs; escaping starts restart from their probe
-        active = np.asarray([done[j] is None for j in range(K)])
-        keep = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(jnp.reshape(jnp.asarray(active), (K,) + (1,) * (jnp.ndim(a) - 1)), a, b),
-            new_state, state)
-        for j, zp in restart.items():
-            keep = eqx.tree_at(lambda s: (s.z, s.has_prev, s.valid), keep,
-                               (keep.z.at[j].set(zp), keep.has_prev.at[j].set(False),
-                                keep.valid.at[j].set(False)))
-        state = eqx.tree_at(lambda s: s.active, keep, jnp.asarray(active))
-        k += 1
+        # multiplier update of every start still running; the merit changes: forget the memory
+        for j in range(K):
+            if final[j] is not None:
+                continue
+            c = rec["g"][j][-1] / g_scale
+            violation = float(np.max(np.abs(np.maximum(c, -lam[j] / mu[j]))))
+            converged_inner, message = inner[j]
+            if converged_inner and violation <= ctol:
+                final[j] = (True, f"{message}; constraints satisfied and complementary to ctol after {outer + 1} "
+                                  f"multiplier update(s)")
+                continue
+            if outer == max_outer - 1 or not np.isfinite(violation):
+                final[j] = (False, f"{message}; after {outer + 1} multiplier update(s) the scaled constraints "
+                                   f"are violated or not complementary by {violation:.3g} > ctol = {ctol:g}")
+                continue
+            lam[j] = np.maximum(0.0, lam[j] + mu[j] * c)
+            if violation > 0.25 * prev_violation[j]:
+                mu[j] *= 10.0
+            prev_violation[j] = violation
+        state = eqx.tree_at(lambda s: (s.has_prev, s.valid), state,
+                            (jnp.zeros(K, bool), jnp.zeros((K, memory), bool)))
+        if all(d is not None for d in final):
+            break
 
-    runs = []
-    for j in range(K):
-        converged, message = done[j] if done[j] is not None else (False, "not finished")
-        if hist[j][-1] > hist[j][0]:  # cannot happen with the acceptance test; kept as a guard
+    runs = [_run_result(j, rec, counts, final[j], lam[j], g_scale, ctol, space, names, m) for j in range(K)]
+    return _result(scene, runs, to_scene, labels, sizes, g_scale, ctol, m, time.perf_counter() - t0)
+
+
+def _run_result(j, rec, counts, done, lam, g_scale, ctol, space, names, m) -> OptimizeRun:
+    converged, message = done if done is not None else (False, "not finished")
+    f = np.asarray(rec["f"][j])
+    g = np.asarray(rec["g"][j]).reshape(len(f), m)
+    if m:
+        worst = np.max(g / g_scale, axis=1)
+        feasible = worst <= ctol
+        best = int(np.argmin(np.where(feasible, f, np.inf))) if feasible.any() else int(np.argmin(worst))
+        if not feasible.any():
+            converged = False
+    else:
+        best = int(np.argmin(np.where(np.isfinite(f), f, np.inf)))
+        if f[best] > f[0]:  # cannot happen with the acceptance test; kept as a guard
             converged, message = False, message + "; the objective rose above its start"
-        xs = [jax.tree_util.tree_map(np.asarray, space.to_x(z)) for z in zs[j]]
-        runs.append(OptimizeRun(x=xs[-1], history=np.asarray(hist[j]), grad_norm=np.asarray(gn[j]),
-                                x_history={p: np.stack([x[p] for x in xs]) for p in names},
-                                converged=converged, message=message, evaluations=int(evals[j]),
-                                gradients=int(grads[j]), escapes=int(escapes[j])))
-    finals = np.asarray([r.history[-1] for r in runs])
-    order = sorted(range(K), key=lambda j: (not runs[j].converged, finals[j]))
-    best_conv = order[0]
-    best_any = int(np.nanargmin(np.where(np.isfinite(finals), finals, np.inf)))
-    # the best converged run, unless an unconverged one is clearly lower
-    best = best_conv if finals[best_conv] <= finals[best_any] + rtol * max(abs(finals[best_any]), 1e-300) \
-        else best_any
+    xs = [jax.tree_util.tree_map(np.asarray, space.to_x(z)) for z in rec["z"][j]]
+    return OptimizeRun(x=xs[best], history=f, grad_norm=np.asarray(rec["pg"][j]),
+                       x_history={p: np.stack([x[p] for x in xs]) for p in names}, constraint_history=g,
+                       multipliers=np.asarray(lam), converged=converged, message=message,
+                       evaluations=int(counts["evals"][j]), gradients=int(counts["grads"][j]),
+                       escapes=int(counts["escapes"][j]), best=best)
+
+
+def _result(scene, runs, to_scene, labels, sizes, g_scale, ctol, m, seconds) -> OptimizeResult:
+    K = len(runs)
+    value = np.asarray([r.history[r.best] for r in runs])
+    feasible = np.asarray([not m or np.max(r.constraint_history[r.best] / g_scale) <= ctol for r in runs])
+    order = sorted(range(K), key=lambda j: (not runs[j].converged, not feasible[j],
+                                            value[j] if np.isfinite(value[j]) else np.inf, j))
+    best = order[0]
+    # an unconverged feasible run that is clearly lower than the best converged one is better
+    for j in order[1:]:
+        if feasible[j] and value[j] < value[best] - 1e-10 * max(abs(value[best]), 1e-300):
+            best = j
     run = runs[best]
     final = set_many(scene, {p: np.asarray(v) for p, v in
                              to_scene({p: jnp.asarray(v) for p, v in run.x.items()}).items()})
+    g = run.constraint_history[run.best] if m else np.zeros(0)
+    values, active, i = {}, {}, 0
+    for label, size in zip(labels, sizes):
+        part, scale, lam = g[i:i + size], g_scale[i:i + size], run.multipliers[i:i + size]
+        values[label] = float(np.max(part))
+        active[label] = bool(np.any((np.abs(part) <= ctol * scale) | (lam > 0)))
+        i += size
     label = f"start {best + 1} of {K}: " if K > 1 else ""
-    converged_count = sum(r.converged for r in runs)
-    tail = f" ({converged_count} of {K} runs converged)" if K > 1 else ""
+    tail = f" ({sum(r.converged for r in runs)} of {K} runs converged)" if K > 1 else ""
     return OptimizeResult(scene=final, x=run.x, history=run.history, grad_norm=run.grad_norm,
-                          x_history=run.x_history, runs=tuple(runs), converged=run.converged,
+                          x_history=run.x_history, runs=tuple(runs), constraints=values, active=active,
+                          converged=run.converged,
                           message=f"{label}{run.message}; objective {run.history[0]:.6g} -> "
-                                  f"{run.history[-1]:.6g}{tail}",
-                          seconds=time.perf_counter() - t0, best=best)
+                                  f"{run.history[run.best]:.6g}{tail}",
+                          seconds=seconds, best=best)
 
 
-def _probe(probe_f: Callable, space: _Space, z: np.ndarray, h: float, rng) -> tuple:
-    """The lowest of f at z ± h e_i (every coordinate) and z ± h r (two random unit directions r),
-    projected into the box (probes the projection does not move away from z are skipped).
-    Returns (point, value, number of evaluations), (None, None, n) when every probe was skipped."""
+def _probe(merit: Callable, space: _Space, z: np.ndarray, h: float, rng) -> tuple:
+    """The lowest of the merit at z ± h e_i (every coordinate) and z ± h r (two random unit
+    directions r), projected into the box (probes the projection does not move away from z are
+    skipped). Returns (point, value, number of evaluations), (None, None, n) when every probe was
+    skipped."""
     n = z.size
     directions = [np.eye(n)[i] for i in range(n)]
     for _ in range(2):
@@ -602,7 +843,7 @@ def _probe(probe_f: Callable, space: _Space, z: np.ndarray, h: float, rng) -> tu
             zp = np.asarray(space.project(z + sign * h * d))
             if np.max(np.abs(zp - z)) < 0.5 * h * np.max(np.abs(d)):
                 continue
-            fp = float(probe_f(jnp.asarray(zp)))
+            fp = float(merit(jnp.asarray(zp)))
             count += 1
             if np.isfinite(fp) and (best_f is None or fp < best_f):
                 best, best_f = np.asarray(space.wrap(zp)), fp

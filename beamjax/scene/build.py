@@ -9,6 +9,7 @@ from typing import Mapping
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import inertia as _inertia
 from .. import laminate as _laminate
@@ -135,7 +136,7 @@ class Scene(eqx.Module):
         and sections check concrete values when the objects are built.
         """
         keys, old = self._locate(path)
-        shape = jnp.shape(value)
+        shape = np.shape(value)
         if tuple(shape) != tuple(old.shape):
             raise SceneError(f"{path}: expected {_fmt_shape(old.shape)}, got {_fmt_shape(shape)}")
         new = jnp.asarray(value, dtype=old.dtype)
