@@ -3,8 +3,10 @@
 The public entry point at the edge of the library: it builds the model from the scene, runs the
 solver, turns its output into :class:`~beamjax.results.Results` and, with ``output=path``, writes
 the HDF5 file as the solve goes (each converged static step, each compiled chunk of time steps), so
-that a failed or interrupted run keeps every step it finished. A solver failure becomes a :class:`SolverError` carrying the
-finished part (``throw=True``) or is returned with ``status="failed"`` (``throw=False``).
+that a failed or interrupted run keeps every step it finished. A solver failure becomes a
+:class:`SolverError` carrying the finished part (``throw=True``) or is returned with
+``status="failed"`` (``throw=False``). The solvers report their outcome with one vocabulary
+(`beamjax.solvers.status.RESULTS`); this edge turns a failure into its message.
 
 * static: `beamjax.solvers.static.solve_static`; with joints also ``joints/<i>/force``, written
   when the solve ends (the solver reports the multipliers only then).

@@ -53,8 +53,8 @@ from ..model import constrained_system, model_length
 from .newton import NEWTON_METHODS, implicit_root, newton_solve, stop_gradient
 from .status import RESULTS, ROUNDOFF, SolverResult, code, from_code
 
-__all__ = ["ADJOINTS", "DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory", "alpha_coefficients",
-           "dynamic_trajectory", "initial_state", "run_chunk", "solve_dynamic", "start"]
+__all__ = ["ADJOINTS", "DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory",
+           "alpha_coefficients", "dynamic_trajectory", "initial_state", "run_chunk", "solve_dynamic", "start"]
 
 #: ``adjoint`` of `dynamic_trajectory`: "implicit" (reverse-differentiable, no step cuts) or None
 ADJOINTS = ("implicit", None)
@@ -123,8 +123,8 @@ class DynamicSettings(eqx.Module):
             r = float(np.asarray(self.rho_inf))
             if not 0.0 <= r <= 1.0:
                 raise ValueError(f"analysis.rho_inf = {r} is invalid: need 0 <= rho_inf <= 1")
-        for name, lo in (("max_iterations", 1), ("max_cuts", 0), ("every", 1), ("chunk", 1), ("line_search", 0),
-                         ("refactor_after", 1)):
+        for name, lo in (("max_iterations", 1), ("max_cuts", 0), ("every", 1), ("chunk", 1),
+                         ("line_search", 0), ("refactor_after", 1)):
             v = getattr(self, name)
             if int(v) != v or v < lo:
                 raise ValueError(f"analysis.{name} = {v!r} is invalid: need an integer >= {lo}")
@@ -132,7 +132,8 @@ class DynamicSettings(eqx.Module):
             raise ValueError(f"analysis.iteration_matrix = {self.iteration_matrix!r} is invalid; "
                              f"choose one of {', '.join(ITERATION_MATRICES)}")
         if self.newton not in NEWTON_METHODS:
-            raise ValueError(f"analysis.newton = {self.newton!r} is invalid; choose one of {', '.join(NEWTON_METHODS)}")
+            raise ValueError(f"analysis.newton = {self.newton!r} is invalid; "
+                             f"choose one of {', '.join(NEWTON_METHODS)}")
         if not (0 < self.tolerance < 1):
             raise ValueError(f"analysis.tolerance = {self.tolerance!r} is invalid: need 0 < tolerance < 1")
 
@@ -244,7 +245,8 @@ def _step(model, st, h, coefs, k, settings, reuse=None, floor=None):
 
     factors, factored = (None, False) if reuse is None else reuse
     res = newton_solve(lambda zz, matrix: _step_system(zz, args_c, full, target, length, matrix), z0,
-                       bandwidth=model_c.w, tolerance=settings.tolerance, max_iterations=settings.max_iterations,
+                       bandwidth=model_c.w, tolerance=settings.tolerance,
+                       max_iterations=settings.max_iterations,
                        line_search=settings.line_search, state_scale=length, method=settings.newton,
                        refactor_after=settings.refactor_after, factors=factors, factored=factored,
                        floor=floor)
@@ -306,7 +308,8 @@ def _advance(model, st, h_nominal, coefs, k, settings, active, memory, cuts=True
         n_cuts = n_cuts + jnp.where(good, 0, 1)
         ok = n_cuts <= settings.max_cuts
         return (s, jnp.where(good, h_try, 0.5 * h_try), n_cuts, its + r.iterations, nf + r.factorizations,
-                jnp.where(good, r.residual, res), jnp.where(good, jnp.maximum(worst, rc), worst), rc, ok, memory)
+                jnp.where(good, r.residual, res), jnp.where(good, jnp.maximum(worst, rc), worst), rc, ok,
+                memory)
 
     if not cuts:  # one step, no cuts: a failure ends the run (see docstring)
         def one_step():
@@ -359,7 +362,8 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining, cuts=Tr
 
         def inner(_, c):
             s, ok, its, nf, res, worst, memory = c
-            s2, it2, nf2, res2, code2, ok2, memory = _advance(model, s, h, coefs, k, settings, ok, memory, cuts)
+            s2, it2, nf2, res2, code2, ok2, memory = _advance(model, s, h, coefs, k, settings, ok, memory,
+                                                               cuts)
             return (s2, ok & ok2, its + it2, nf + nf2, jnp.where(ok, res2, res),
                     jnp.where(ok, jnp.maximum(worst, code2), worst), memory)
 
@@ -401,7 +405,8 @@ def _initial_state(model, settings: DynamicSettings):
     n = model.n_nodes
     zero = jnp.zeros((n, 6), dtype)
     z = model.merge(zero)
-    r, band = model.system(z, 0.0, k, k, ramp=False, inertia=(zero, zero, 1.0, 0.0), stiffness=False, full=False)
+    r, band = model.system(z, 0.0, k, k, ramp=False, inertia=(zero, zero, 1.0, 0.0), stiffness=False,
+                           full=False)
     target = model.support_target(1.0)
     r, band = model.apply_supports(r, band, z, target)
     x = _linalg.solve(band, -r)  # implicit derivatives (custom_linear_solve)
@@ -424,7 +429,8 @@ def _chunk_arguments(model, settings: DynamicSettings):
     runs nothing of the time loop."""
     dtype = model.X.dtype
     zeros = jnp.zeros((model.n_nodes, 6), dtype)
-    st = DynamicState(t=jnp.zeros((), dtype), z=jnp.zeros((model.n_blocks, 6), dtype), v=zeros, acc=zeros, a=zeros)
+    st = DynamicState(t=jnp.zeros((), dtype), z=jnp.zeros((model.n_blocks, 6), dtype), v=zeros, acc=zeros,
+                      a=zeros)
     return model, st, jnp.asarray(False), jnp.zeros((), dtype), settings, jnp.int32(0)
 
 
@@ -439,8 +445,8 @@ def start(model, settings: DynamicSettings, compile_chunk: bool = True):
     ``compile_chunk``: also compile the time-step chunk program (`run_chunk`), in this thread,
     while the initial state is compiled and computed in a worker thread: XLA compiles without
     holding Python's lock, so on two or more cores the two compilations overlap. Once compiled,
-    this costs a call of the chunk program that computes no step. The worker thread sees JAX's global settings,
-    not thread-local contexts of the caller (``with jax.default_device(...)``): set those
+    this costs a call of the chunk program that computes no step. The worker thread sees JAX's
+    global settings, not thread-local contexts of the caller (``with jax.default_device(...)``): set those
     globally, or pass False."""
     if compile_chunk:
         with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
@@ -479,8 +485,8 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     compile_s = _time.perf_counter() - t0
     n_out_total = settings.n_steps // settings.every
     ok = jnp.asarray(True)
-    lists = {key: [] for key in ("t", "q", "v", "iterations", "factorizations", "residual", "kinetic", "strain",
-                                 "potential", "lam")}
+    lists = {key: [] for key in ("t", "q", "v", "iterations", "factorizations", "residual", "kinetic",
+                                 "strain", "potential", "lam")}
 
     def record(t, z, v, its, nf, res, kin, strain, pot):
         q, lam = model.split(z)
@@ -498,9 +504,9 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         outs = jax.tree_util.tree_map(np.asarray, outs)
         n_good = int(np.sum(outs["status"] <= ROUNDOFF))
         sl = slice(0, n_good)
-        record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl], outs["factorizations"][sl],
-               outs["residual"][sl],
-               outs["kinetic"][sl], outs["strain"][sl], outs["potential"][sl])
+        record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl],
+               outs["factorizations"][sl], outs["residual"][sl], outs["kinetic"][sl], outs["strain"][sl],
+               outs["potential"][sl])
         if on_chunk is not None and n_good:
             q, lam = model.split(outs["z"][sl])
             on_chunk({"t": outs["t"][sl], "q": q, "v": outs["v"][sl],
@@ -526,7 +532,8 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         per = settings.every * max(len(its) - 1, 1)
         message = (f"integrated {settings.n_steps} steps to t = {settings.t_end:g} with "
                    f"{int(its.sum())} Newton iterations ({its.sum() / per:.2f} per step) and "
-                   f"{int(n_fact.sum())} factorizations of the iteration matrix ({n_fact.sum() / per:.2f} per step)")
+                   f"{int(n_fact.sum())} factorizations of the iteration matrix "
+                   f"({n_fact.sum() / per:.2f} per step)")
     lam = np.concatenate(lists["lam"])
     return DynamicSolution(
         time=np.concatenate(lists["t"]), q=np.concatenate(lists["q"]), v=np.concatenate(lists["v"]),
@@ -534,7 +541,8 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         residual=np.concatenate(lists["residual"]),
         kinetic=np.concatenate(lists["kinetic"]), strain=np.concatenate(lists["strain"]),
         potential=np.concatenate(lists["potential"]),
-        joint_forces=tuple(np.asarray(k) * lam[:, j, : jt.n_constraints] for j, jt in enumerate(model.joints)),
+        joint_forces=tuple(np.asarray(k) * lam[:, j, : jt.n_constraints]
+                           for j, jt in enumerate(model.joints)),
         status=status, message=message, compile_seconds=compile_s,
         run_seconds=_time.perf_counter() - t0 - compile_s,
     )

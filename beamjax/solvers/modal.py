@@ -60,7 +60,8 @@ from .._config import solver_jit
 from ..linalg import band_factor, band_matvec, band_solve
 from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 
-__all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace", "modal_analysis"]
+__all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace",
+           "modal_analysis"]
 
 #: A block vector whose M-norm after M-orthogonalisation against the previous ones falls below
 #: this fraction of its original M-norm counts as linearly dependent (dropped).
@@ -339,8 +340,8 @@ def band_eigensolve(K_band, M_band, n_modes, n_iterations=100, subspace=None, sh
         tol,
     )
     lam = _attach_eigenvalue_derivatives(K_band, M_band, lax.stop_gradient(lam), lax.stop_gradient(modes))
-    return EigenSolution(eigenvalues=lam, modes=lax.stop_gradient(modes), status=from_code(status), iterations=k,
-                         factorizations=jnp.ones((), jnp.int32), residual=res)
+    return EigenSolution(eigenvalues=lam, modes=lax.stop_gradient(modes), status=from_code(status),
+                         iterations=k, factorizations=jnp.ones((), jnp.int32), residual=res)
 
 
 def band_eigenpairs(K_band, M_band, n_modes, n_iterations=100, subspace=None, shift=0.0, tol=1e-10):

@@ -13,7 +13,8 @@ step up to ``line_search`` times).
 Convergence (SCENES.md, [analysis]): the relative residual ‖r‖ / ref ≤ ``tolerance``, where ``ref``
 is supplied by the caller (‖f_ext‖ + ‖reactions‖ (+ ‖inertia‖)). A step whose residual stalls at the
 floating-point floor above ``tolerance`` — the increment is at round-off size relative to the state
-and no longer shrinks — is accepted with status ``RESULTS.roundoff`` (the achieved residual is reported).
+and no longer shrinks — is accepted with status ``RESULTS.roundoff`` (the achieved residual is
+reported).
 The floor so proven may be passed to the next solve of a sequence (``floor``: the time steps of a
 transient, whose floor changes slowly): that solve accepts, with status ``roundoff``, an iterate
 whose residual is within ``FLOOR_MARGIN`` times that floor, instead of proving it again with
@@ -158,9 +159,10 @@ def newton_solve(
       (``_SLOW_CONTRACTION``), or (d) ``refactor_after`` iterations of this solve used the same
       factors without converging — unless the last contraction ‖r_k‖ / ‖r_{k−1}‖, repeated once,
       would reach the tolerance (then one more iteration with them, at most one). After (b)–(d)
-      the solve goes on as full Newton (a hard step gets quadratic convergence back). Convergence is judged on the true residual,
-      so the converged state meets the same tolerance; what changes is the cost: residual
-      evaluations and back-substitutions instead of tangents and factorizations.
+      the solve goes on as full Newton (a hard step gets quadratic convergence back).
+      Convergence is judged on the true residual, so the converged state meets the same
+      tolerance; what changes is the cost: residual evaluations and back-substitutions instead
+      of tangents and factorizations.
 
     Args:
         fn: ``fn(q, matrix)`` with q (n, 6) and ``matrix`` a static bool -> ``(r, band, ref,
@@ -248,8 +250,10 @@ def newton_solve(
             slow = stale & accept & (rn > _SLOW_CONTRACTION * s.r_norm)
             # (d) unless the contraction just observed (linear: kept factors) predicts convergence
             # at the next iteration (one more back-substitution instead of a factorization)
-            converges_next = stale & accept & (rn * rn <= tolerance * ref * s.r_norm) & (chord == refactor_after)
-            failing = reject | slow | ((chord >= refactor_after) & ~converges_next)  # the kept factors do not do
+            converges_next = (stale & accept & (rn * rn <= tolerance * ref * s.r_norm)
+                              & (chord == refactor_after))
+            # the kept factors do not do
+            failing = reject | slow | ((chord >= refactor_after) & ~converges_next)
             want = need_dir & (~s.factored | failing | s.hard)
             hard = s.hard | (need_dir & failing)
         else:

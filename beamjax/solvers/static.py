@@ -37,8 +37,9 @@ from .newton import implicit_root, newton_solve, stop_gradient
 from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 from .status import message as status_message
 
-__all__ = ["ADJOINTS", "PathState", "StaticSettings", "StaticSolution", "StaticPath", "advance", "failure_message",
-           "initial_path_state", "load_step", "solve_static", "static_path", "stiffness_scale"]
+__all__ = ["ADJOINTS", "PathState", "StaticSettings", "StaticSolution", "StaticPath", "advance",
+           "failure_message", "initial_path_state", "load_step", "solve_static", "static_path",
+           "stiffness_scale"]
 
 ADJOINTS = ("implicit", None)
 # a load factor within this many ulps of a scheduled one has reached it
