@@ -338,7 +338,8 @@ def _set_values(scene, spec: str):
         if vals.ndim == 1 and shape:
             vals = np.broadcast_to(vals.reshape((-1,) + (1,) * len(shape)), (len(vals),) + shape).copy()
         else:
-            raise SceneError(f"--set {path}: each value needs shape {shape}; got values of shape {vals.shape}")
+            raise SceneError(f"--set {path}: each value needs shape {shape}; "
+                             f"got values of shape {vals.shape}")
     return path, vals
 
 
@@ -412,7 +413,8 @@ def _reader(key: str, index, reduction, where: str):
         import jax.numpy as jnp
 
         if key not in results:
-            raise SceneError(f"{where}: {key!r} is not a results dataset; datasets: {', '.join(results.keys())}")
+            raise SceneError(f"{where}: {key!r} is not a results dataset; "
+                             f"datasets: {', '.join(results.keys())}")
         v = results[key][idx]
         return {"abs": jnp.abs, "max": jnp.max, "min": jnp.min, None: lambda a: a}[reduction](v)
 
@@ -459,7 +461,8 @@ def _optimize(args) -> int:
             try:
                 lo, hi = (float(b) if b.strip() else None for b in bounds.split(":"))
             except ValueError:
-                raise SceneError(f"--vary {spec!r}: bounds are LO:HI, e.g. laminates.skin.angles=-90:90") from None
+                raise SceneError(f"--vary {spec!r}: bounds are LO:HI, "
+                                 f"e.g. laminates.skin.angles=-90:90") from None
             variables[path] = (lo, hi)
         else:
             variables[path] = None
@@ -519,13 +522,16 @@ def _parser() -> argparse.ArgumentParser:
                     help="a design variable (numeric key path) and optional bounds; repeatable")
     op.add_argument("--max-steps", type=int, default=100, help="iteration limit per start (default 100)")
     op.add_argument("--starts", type=int, default=1,
-                    help="optimise from this many starts at once: the scene's values and random ones (default 1)")
+                    help="optimise from this many starts at once: the scene's values and random ones "
+                         "(default 1)")
     op.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     op.add_argument("--constraint", action="append", metavar='"EXPR <= VALUE"',
-                    help='an inequality constraint on a results dataset, e.g. "max(beams/b/failure/tsai_wu[-1]) '
+                    help='an inequality constraint on a results dataset, e.g. '
+                         '"max(beams/b/failure/tsai_wu[-1]) '
                          '<= 1" or "modal/frequencies[0] >= 5" (a modal solve of the design); repeatable')
     op.add_argument("-o", "--output", default=None,
-                    help="write the best design as a TOML scene here (also when not converged; exit status 1 then)")
+                    help="write the best design as a TOML scene here (also when not converged; "
+                         "exit status 1 then)")
     op.set_defaults(fn=_optimize)
     return p
 

@@ -6,11 +6,11 @@ values. Its structure (connectivity, which loads act where, option strings) is s
 scene of the same structure compiles to the same program, whatever the values.
 
 The state of a model is ``q`` of shape (n_nodes, 6): per node the total displacement ``u`` and the
-total rotation vector ``θ`` (FORMULATION §0). Assembly is a ``vmap`` of the element kernel over all
+total rotation vector ``θ`` (docs/formulation.md §0). Assembly is a ``vmap`` of the element kernel over all
 elements followed by one scatter-add into block-banded storage (``beamjax.linalg``), one 6x6 block
 per node; the tangent of a beam chain is block-tridiagonal.
 
-Loads (FORMULATION §6):
+Loads (docs/formulation.md §6):
 * dead nodal force F:            f_u = F
 * follower nodal force:          f_u = Λ F_mat                  (load stiffness from ``jacfwd``)
 * dead (spatially fixed) moment: f_θ = T(θ) M                   (F31; work M·δw, δw = Tᵀδθ)
@@ -305,7 +305,7 @@ class Support(eqx.Module):
 
 
 class Load(eqx.Module):
-    """One applied load (FORMULATION §6).
+    """One applied load (docs/formulation.md §6).
 
     Attributes:
         kind: "force" | "moment" (nodal, at ``at``) | "distributed_force" (per unit length on ``beam``).
@@ -346,7 +346,7 @@ class Load(eqx.Module):
 
 
 class JointSpec(eqx.Module):
-    """A joint between two nodes, or between the ground and a node (FORMULATION §8).
+    """A joint between two nodes, or between the ground and a node (docs/formulation.md §8).
 
     Attributes:
         kind: one of `beamjax.joints.JOINT_KINDS` ("hinge" with ``angle_history`` is driven).
@@ -375,7 +375,7 @@ class JointSpec(eqx.Module):
 
 
 def load_factor_of(history, t, ramp=True):
-    """Factor of a load at ``t`` (FORMULATION §6): piecewise linear in ``history`` (H, 2) if given;
+    """Factor of a load at ``t`` (docs/formulation.md §6): piecewise linear in ``history`` (H, 2) if given;
     otherwise ``t`` when ``ramp`` (statics: the load factor) and 1 when not (dynamics: constant)."""
     if history is None:
         return t if ramp else jnp.ones_like(t)
@@ -399,7 +399,7 @@ def _add_blocks(band, blocks, ids, w):
 
 
 class Model(eqx.Module):
-    """A discretised structure of 2-node beam elements with joints (FORMULATION §4–8).
+    """A discretised structure of 2-node beam elements with joints (docs/formulation.md §4–8).
 
     Arrays (leaves): ``X`` (n, 3), ``triads`` (n, 3, 3), ``D`` (n_el, 9, 9) section matrices about
     the mass centre, ``m`` (n_el,) mass per length, ``J`` (n_el, 3, 3) rotary inertia per length
@@ -532,7 +532,7 @@ class Model(eqx.Module):
         return -jnp.sum(self.dead_translational_forces(t, ramp) * q[:, :3])
 
     def kinetic_energy(self, q, v):
-        """Kinetic energy (scalar) of the beams (FORMULATION §5 discretisation) and point masses."""
+        """Kinetic energy (scalar) of the beams (docs/formulation.md §5 discretisation) and point masses."""
         X_e, E_e, q_e = self._element_data(q)
         v_e = v[self.connectivity.array].reshape(-1, 12)
         ke = jax.vmap(lambda x, e, qq, vv, m, J: _inertia.element_kinetic_energy(x, e, qq, vv, m, J, self.lumped_mass))
@@ -552,7 +552,7 @@ class Model(eqx.Module):
         return mass
 
     def dead_translational_forces(self, t, ramp=True):
-        """(n, 3) nodal forces of gravity, dead nodal and distributed forces at ``t`` (FORMULATION §6).
+        """(n, 3) nodal forces of gravity, dead nodal and distributed forces at ``t`` (docs/formulation.md §6).
 
         ``ramp``: statics (t is the load factor; loads without history scale with it) or dynamics
         (t is time; loads without history and gravity are constant)."""
@@ -608,7 +608,7 @@ class Model(eqx.Module):
         Args:
             z: (n_blocks, 6) nodal states and joint multipliers (`merge`).
             t: load factor (``ramp=True``, statics) or time.
-            k, p: augmented-Lagrangian scaling and penalty (FORMULATION §8).
+            k, p: augmented-Lagrangian scaling and penalty (docs/formulation.md §8).
             inertia: None (statics) or ``(v, a, beta_p, gamma_p)``: nodal velocities and
                 accelerations (n, 6) and the generalized-α coefficients β', γ' of (F35).
             stiffness: include K_t (False: the mass matrix alone, for initial accelerations).
@@ -739,7 +739,7 @@ class Model(eqx.Module):
 
     def mass_band(self, q):
         """(n_blocks, 2w+1, 6, 6) iteration mass at state q (n, 6): consistent (or lumped)
-        translational mass and the rotational TᵀJT at the nodes (FORMULATION §5), point masses;
+        translational mass and the rotational TᵀJT at the nodes (docs/formulation.md §5), point masses;
         zero in the joint blocks and at supported DOFs."""
         X_e, E_e, q_e = self._element_data(q)
         lm = self.lumped_mass

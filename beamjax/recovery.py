@@ -37,7 +37,7 @@ import numpy as np
 
 from .element import element_strains
 from .laminate import Laminate, abd, ply_interfaces, qbar_shear, total_thickness
-from .sections import ThinWalledSection, _flow_terms, _wall_geometry, flow_wall_matrix, strain_map
+from .sections import ThinWalledSection, flow_terms, wall_geometry, flow_wall_matrix, strain_map
 
 __all__ = ["PlyRecovery", "FAILURE_CRITERIA", "recover", "failure_index", "strength_ratio",
            "section_failure", "element_strains_of", "RECOVERY_POINTS"]
@@ -85,7 +85,7 @@ def _wall_frames(section: ThinWalledSection):
     """Contour relative to the mass centre (the pole of 𝔻), the recovery points and tangents."""
     c = section.mass_centre()
     start, end = section.start - c, section.end - c
-    L, t, _, _ = _wall_geometry(start, end)
+    L, t, _, _ = wall_geometry(start, end)
     frac = jnp.asarray(RECOVERY_POINTS, L.dtype)
     xi = start[:, None, :] + (frac[None, :, None] * L[:, None, None]) * t[:, None, :]  # (W,P,2)
     return start, end, L, t, xi, c
@@ -103,7 +103,7 @@ def _membrane_state(section: ThinWalledSection, eps):
         e5 = strain_map(xi, tt, col) @ eps  # (W,P,5); rows 0, 3, 4 are o = Ψ ε
         o = e5[..., jnp.array([0, 3, 4])]
         _, c, a66 = flow_wall_matrix(C)
-        flow = _flow_terms(start, end, C, section.closed)
+        flow = flow_terms(start, end, C, section.closed)
         q = jnp.dot(flow["a"], eps) / flow["phi"] if section.closed else 0.0
         mu = flow["M_inv"] @ (flow["G"] @ eps)
         n_xs = q + a66 * (t @ mu)  # (W,) constant along each straight wall
@@ -220,7 +220,8 @@ def recover(section: ThinWalledSection, eps) -> PlyRecovery:
     walls = []
     for w, lam in enumerate(section.laminates):
         full = _full_wall_state(lam, kept[w], section.hoop)
-        strain, stress, trans, n, gam = _wall_plies(lam, full, g_xn[w], section.shear, section.shear_correction)
+        strain, stress, trans, n, gam = _wall_plies(lam, full, g_xn[w], section.shear,
+                                                    section.shear_correction)
         strength = _ply_strengths(lam)
         walls.append((full, gam, _pad(n, K, 0), _pad(strain, K, 1), _pad(stress, K, 1), _pad(trans, K, 1),
                       _pad(strength, K, 0, 1.0), jnp.arange(K) < lam.n_plies))

@@ -1,4 +1,4 @@
-"""Results: the arrays of a results file, by their path (``shared/design/SCENES.md``).
+"""Results: the arrays of a results file, by their path (the layout of the HDF5 file, below).
 
 :class:`Results` is an equinox Module holding a dict ``path -> array`` with the paths of the HDF5
 layout and the file's root attributes as static fields. Paths (``T`` = number of *stored* steps,
@@ -9,6 +9,9 @@ the ``[output]`` subset; ``n`` = nodes of a beam; ``n_c`` = constraints of a joi
   ``energy/potential`` (T,), ``solver/iterations`` (T,), ``solver/residual`` (T,),
   ``joints/<i>/force`` (T, n_c) (scenes with joints; i is the 0-based scene order);
 * dynamics also ``energy/kinetic`` (T,);
+* with ``[output] failure``: ``beams/<name>/failure/<criterion>`` (T, n − 1), the largest failure
+  index over each element's section, and ``<criterion>_wall``, ``<criterion>_ply`` (T, n − 1) int,
+  where it is (``beamjax.recovery``);
 * modal: ``modal/frequencies`` (m,) Hz and ``modal/shapes`` (m, 6 n_nodes) (all nodes, model order,
   [u, θ] per node), plus the static state as step 0 for ``about = "static"``;
 * always ``beams/<name>/X`` (n, 3).

@@ -117,6 +117,8 @@ __all__ = [
     "section_mass",
     "strain_map",
     "flow_wall_matrix",
+    "flow_terms",
+    "wall_geometry",
     "TORSION_OPTIONS",
     "SOLID_TORSION_OPTIONS",
     "CLASSICAL_KEYS",
@@ -279,7 +281,7 @@ def flow_wall_matrix(C) -> tuple[jax.Array, jax.Array, jax.Array]:
     return c_hat, c, a66
 
 
-def _wall_geometry(start, end):
+def wall_geometry(start, end):
     """Per wall: length L (W,), tangent t (W,2), normal ν (W,2), midpoint (W,2) (F10)."""
     d = end - start
     L = jnp.sqrt(jnp.sum(d * d, axis=-1))
@@ -302,7 +304,7 @@ def _signed_area(start, end):
 
 def _thin_mass(start, end, mu):
     """(m, s (2,), I about the input origin (2,2)) of a thin-walled contour (F15), mu (W,3)."""
-    L, t, nu, mid = _wall_geometry(start, end)
+    L, t, nu, mid = wall_geometry(start, end)
     mu0, mu1, mu2 = mu[:, 0], mu[:, 1], mu[:, 2]
     m = jnp.sum(mu0 * L)
     s = jnp.sum(L[:, None] * (mu0[:, None] * mid + mu1[:, None] * nu), axis=0)
@@ -334,7 +336,7 @@ def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
 
     ``torsion="paper"``: (F12)-(F13); ``"warping"``: (F14); ``"flow"``: (F14a)-(F14e).
     """
-    L, t, _, _ = _wall_geometry(start, end)
+    L, t, _, _ = wall_geometry(start, end)
     xi, wts = _gauss_points(start, t, L)  # (W,3,2), (W,3)
     r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]  # constant along a straight wall
     r_t = jnp.sum(xi * t[:, None, :], axis=-1)  # (W,3)
@@ -360,19 +362,19 @@ def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
     c_hat = flow_wall_matrix(C)[0]
     Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
     D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, Psi, c_hat, Psi)
-    flow = _flow_terms(start, end, C, closed)
+    flow = flow_terms(start, end, C, closed)
     D = D + flow["G"].T @ flow["M_inv"] @ flow["G"]
     if closed:
         D = D + jnp.outer(flow["a"], flow["a"]) / flow["phi"]
     return 0.5 * (D + D.T)
 
 
-def _flow_terms(start, end, C, closed: bool) -> dict:
+def flow_terms(start, end, C, closed: bool) -> dict:
     """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
     origin: ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors for an open contour),
     ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear flow of wall w is
     ``N_xs = q + Ā66_w t_w · μ``."""
-    L, t, _, _ = _wall_geometry(start, end)
+    L, t, _, _ = wall_geometry(start, end)
     xi, wts = _gauss_points(start, t, L)
     r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]
     ones = jnp.ones_like(wts)

@@ -301,7 +301,8 @@ def test_optimize_command_with_a_constraint_stops_on_it(tmp_path, capsys):
     scene.write_text(TINY)
     out = tmp_path / "opt.toml"
     code = cli.main(["optimize", str(scene), "--objective", "maximize beams/b/x[-1,-1,2]",
-                     "--vary", "sections.s.classical.EI2=1e4:5e4", "--constraint", "beams/b/x[-1,-1,2] <= 1e-3",
+                     "--vary", "sections.s.classical.EI2=1e4:5e4",
+                     "--constraint", "beams/b/x[-1,-1,2] <= 1e-3",
                      "-o", str(out)])
     printed = capsys.readouterr()
     assert code == 0, printed

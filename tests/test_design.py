@@ -155,7 +155,8 @@ def test_traced_solve_reports_its_status_and_refuses_a_file(cas, tmp_path):
     eager = beamjax.solve(scene)
     np.testing.assert_allclose(res["beams/b/x"][-1], eager["beams/b/x"][-1], rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="output"):
-        jax.jit(lambda a: beamjax.solve(scene.set("laminates.plus.angles", a), output=tmp_path / "x.h5")["time"])(
+        jax.jit(lambda a: beamjax.solve(scene.set("laminates.plus.angles", a),
+                                        output=tmp_path / "x.h5")["time"])(
             jnp.full(4, 30.0))
 
 
@@ -198,8 +199,10 @@ def test_sweep_sharded_over_two_cpu_devices():
     import subprocess
     import sys
 
-    env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
-    p = subprocess.run([sys.executable, "-c", SHARDED_SWEEP], env=env, capture_output=True, text=True, timeout=600)
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    env = dict(os.environ, XLA_FLAGS=flags)
+    p = subprocess.run([sys.executable, "-c", SHARDED_SWEEP], env=env, capture_output=True, text=True,
+                       timeout=600)
     assert p.returncode == 0 and "SWEEP-OK 2" in p.stdout, p.stdout + p.stderr
 
 
@@ -264,9 +267,11 @@ def test_ply_angles_are_periodic_and_a_box_of_one_period_bounds_nothing():
     np.testing.assert_allclose(space.lower[[0, 5]] * space.scale[[0, 5]], [20.0, 1.0])
     np.testing.assert_allclose(space.upper[[0, 5]] * space.scale[[0, 5]], [60.0, 5.0])
     with pytest.raises(ValueError, match="variables\\['t'\\]: bounds need lower < upper"):
-        _space(x0, {"laminates.skin.angles": Variable(), "t": Variable(3.0, 1.0), "laminates.core.angles": Variable()})
+        _space(x0, {"laminates.skin.angles": Variable(), "t": Variable(3.0, 1.0),
+                    "laminates.core.angles": Variable()})
     with pytest.raises(ValueError, match="period"):
-        _space(x0, {"laminates.skin.angles": Variable(period=-1.0), "t": Variable(), "laminates.core.angles": Variable()})
+        _space(x0, {"laminates.skin.angles": Variable(period=-1.0), "t": Variable(),
+                    "laminates.core.angles": Variable()})
 
 
 def test_optimizer_never_worsens_and_finds_the_axial_layup_from_every_start():
@@ -318,7 +323,8 @@ def test_optimizer_holds_a_real_bound_and_reports_a_maximum_it_may_not_leave():
 
 def test_optimizer_rejects_bad_settings():
     scene = paper_box(elements=2)
-    for kwargs, match in (({"starts": 0}, "starts"), ({"max_steps": -1}, "max_steps"), ({"gtol": -1.0}, "gtol"),
+    for kwargs, match in (({"starts": 0}, "starts"), ({"max_steps": -1}, "max_steps"),
+                          ({"gtol": -1.0}, "gtol"),
                           ({"starts": {"laminates.skin.angles": np.zeros((2, 3))}}, "starts"),
                           ({"initial_step": 0.0}, "initial_step")):
         with pytest.raises(ValueError, match=match):

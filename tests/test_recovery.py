@@ -187,7 +187,8 @@ def test_ply_stresses_equal_qbar_times_laminate_strains_through_the_thickness():
             for k, a in enumerate(angles):
                 for f in range(3):
                     s = hand_to_ply_axes(hand_qbar(Q, a) @ (e0 + n[w, k, f] * kap), a)
-                    np.testing.assert_allclose(rec.stress[w, p, k, f], s, rtol=1e-9, atol=1e-9 * np.abs(s).max())
+                    np.testing.assert_allclose(rec.stress[w, p, k, f], s, rtol=1e-9,
+                                               atol=1e-9 * np.abs(s).max())
     # the warping theory has transverse shear: γ_xn of the wall, τ13/τ23 parabolic (zero at faces)
     assert np.max(np.abs(rec.transverse_strain[..., 1])) > 0
     np.testing.assert_allclose(rec.transverse_stress[:, :, 0, 0], 0.0, atol=1e-6)
@@ -232,7 +233,8 @@ def test_recovery_needs_a_laminated_section_and_strengths():
 def failure_scene(angles=(0.0, 0.0, 0.0, 0.0), elements=4, P=1e3):
     return beamjax.load_scene({
         "materials": {"g": {"kind": "lamina", **EGLASS,
-                            "strength": dict(zip(("Xt", "Xc", "Yt", "Yc", "S"), np.asarray(STRENGTH.as_array())))}},
+                            "strength": dict(zip(("Xt", "Xc", "Yt", "Yc", "S"),
+                                                 np.asarray(STRENGTH.as_array())))}},
         "laminates": {"skin": {"material": "g", "angles": list(angles), "thickness": 0.025}},
         "sections": {"box": {"shape": "box", "width": 1.0, "height": 1.0, "laminate": "skin"}},
         "beams": [{"name": "b", "points": [[0, 0, 0], [10.0, 0, 0]], "elements": elements, "section": "box"}],
@@ -262,12 +264,14 @@ def test_failure_output_of_a_solve_is_stored_located_and_differentiable(tmp_path
     M = P * (L - L / (2 * N))
     sigma = M * 0.5 / I + Q11 * M / (E1 * I) * e / 2
     assert float(fi[1, 0]) == pytest.approx(sigma / float(STRENGTH.Xc), rel=1e-4)
-    assert res["beams/b/failure/max_stress_wall"][1, 0] == 0 and res["beams/b/failure/max_stress_ply"][1, 0] == 3
+    assert res["beams/b/failure/max_stress_wall"][1, 0] == 0
+    assert res["beams/b/failure/max_stress_ply"][1, 0] == 3
     assert np.all(np.diff(fi[1]) < 0)  # the moment falls toward the tip
     with h5py.File(out) as f:
         for c in recovery.FAILURE_CRITERIA:
             for suffix in ("", "_wall", "_ply"):
-                np.testing.assert_array_equal(f[f"beams/b/failure/{c}{suffix}"][:], res[f"beams/b/failure/{c}{suffix}"])
+                key = f"beams/b/failure/{c}{suffix}"
+                np.testing.assert_array_equal(f[key][:], res[key])
 
     def root_tsai_wu(angles):
         return beamjax.solve(scene.set("laminates.skin.angles", angles))["beams/b/failure/tsai_wu"][-1, 0]

@@ -30,7 +30,8 @@ def set_many(scene: Scene, values: Mapping[str, jax.Array]) -> Scene:
 def converged(results) -> jax.Array:
     """() bool: every stored step of a traced solve converged (and a modal solve's frequencies
     are finite)."""
-    ok = jnp.all(results.data["solver/converged"]) if "solver/converged" in results.data else jnp.asarray(True)
+    data = results.data
+    ok = jnp.all(data["solver/converged"]) if "solver/converged" in data else jnp.asarray(True)
     if "modal/frequencies" in results.data:
         ok = ok & jnp.all(jnp.isfinite(results.data["modal/frequencies"]))
     return ok

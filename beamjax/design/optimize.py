@@ -1,4 +1,4 @@
-"""Bounded, periodic-aware minimisation of a response: a projected L-BFGS from one or many starts.
+"""Bounded, constrained minimisation of a response: a projected L-BFGS from one or many starts.
 
 The method (a projected quasi-Newton method with an active set, after Bertsekas' two-metric
 projection and L-BFGS-B):
@@ -34,6 +34,15 @@ projection and L-BFGS-B):
   has converged. A run also stops, not converged, when the objective stalls (two changes in a row
   below ``rtol`` · max(|f|, |f⁰|) without the first-order test), at ``max_steps``, or when the
   objective is not finite. The result is always the best design seen, never worse than the start.
+* **Constraints** ``lower <= fn(results, scene) <= upper`` (:class:`Constraint`), by an augmented
+  Lagrangian (Powell–Hestenes–Rockafellar): with the scaled constraints c = g / scale (g <= 0
+  feasible) the function minimised is ``f / |f⁰| + Σ_j (max(0, λ_j + μ c_j)² − λ_j²) / (2μ)``, a
+  bound-constrained problem that the projected L-BFGS above solves (to its first-order test);
+  then λ ← max(0, λ + μ c), and μ ← 10 μ when the violation ``‖max(c, −λ/μ)‖∞`` fell by less than a
+  factor 4. A run has converged when a subproblem converged with a violation below ``ctol``; its
+  result is the feasible iterate (max c <= ctol) of lowest objective. Every evaluation solves the
+  scene once (and once more for each constraint with its own ``analysis``); the gradients of the
+  objective and every constraint come from one reverse (or forward) pass.
 * **Many starts.** ``starts = K`` optimises K designs at once: one compiled step program,
   ``jax.vmap``-ed over the starts, each start with its own memory, line search and stopping
   (a stopped start is carried along unchanged). Laminate problems are multimodal; the best
@@ -250,7 +259,8 @@ def _space(x0: Mapping[str, jax.Array], variables: Mapping[str, Variable]) -> tu
         lo = np.broadcast_to(np.asarray(-np.inf if var.lower is None else var.lower, float), shape)
         hi = np.broadcast_to(np.asarray(np.inf if var.upper is None else var.upper, float), shape)
         if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo >= hi):
-            raise ValueError(f"variables[{name!r}]: bounds need lower < upper, got ({var.lower}, {var.upper})")
+            raise ValueError(f"variables[{name!r}]: bounds need lower < upper, "
+                             f"got ({var.lower}, {var.upper})")
         period = var.period
         if period == "auto":
             period = PLY_ANGLE_PERIOD if _PLY_ANGLE_PATH.match(name) else None
@@ -412,12 +422,14 @@ def _starts(x0: dict, space: _Space, z0: np.ndarray, starts, seed: int) -> np.nd
     if isinstance(starts, Mapping):
         names = list(x0)
         if set(starts) != set(names):
-            raise ValueError(f"starts: give start values for exactly the variables {names}; got {list(starts)}")
+            raise ValueError(f"starts: give start values for exactly the variables {names}; "
+                             f"got {list(starts)}")
         arrays = [np.asarray(starts[p], float) for p in names]
         K = arrays[0].shape[0] if arrays[0].ndim else 0
         for p, a in zip(names, arrays):
             if a.shape != (K,) + np.shape(x0[p]) or K < 1:
-                raise ValueError(f"starts[{p!r}]: need shape (K,{''.join(f' {s},' for s in np.shape(x0[p]))}) "
+                dims = "".join(f" {s}," for s in np.shape(x0[p]))
+                raise ValueError(f"starts[{p!r}]: need shape (K,{dims}) "
                                  f"with the same K >= 1 for every variable; got {a.shape}")
         flat = np.stack([np.asarray(ravel_pytree({p: jnp.asarray(a[k]) for p, a in zip(names, arrays)})[0])
                          for k in range(K)])
@@ -440,7 +452,8 @@ def _constraint_scenes(scene: Scene, constraints) -> list:
     out = []
     for i, c in enumerate(constraints):
         if not isinstance(c, Constraint):
-            raise ValueError(f"constraints[{i}]: expected a beamjax.design.Constraint, got {type(c).__name__}")
+            raise ValueError(f"constraints[{i}]: expected a beamjax.design.Constraint, "
+                             f"got {type(c).__name__}")
         if (c.upper is None) == (c.lower is None):
             raise ValueError(f"constraints[{i}]: give exactly one of upper and lower")
         if c.scale is not None and not c.scale > 0:
@@ -582,7 +595,8 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     if not names:
         raise ValueError("variables: name at least one numeric key path to optimise, e.g. "
                          "{'laminates.skin.angles': (-90, 90)}")
-    for key, value, minimum in (("max_steps", max_steps, 0), ("memory", memory, 1), ("max_outer", max_outer, 1),
+    for key, value, minimum in (("max_steps", max_steps, 0), ("memory", memory, 1),
+                                ("max_outer", max_outer, 1),
                                 ("max_backtracks", max_backtracks, 1), ("max_escapes", max_escapes, 0)):
         if int(value) != value or value < minimum:
             raise ValueError(f"{key} = {value!r}: need an integer >= {minimum}")
@@ -693,7 +707,10 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
                         inner[j] = (True, f"first-order point (projected gradient {pg_inf[j]:.3g} <= gtol · "
                                           f"|f|) after {k} iterations")
                         continue
-                    zp, Fp, n_probes = _probe(lambda z: _merit(*evaluate_flat(z), lam[j], mu[j], f_scale, g_scale),
+                    def merit_at(z, j=j):
+                        return _merit(*evaluate_flat(z), lam[j], mu[j], f_scale, g_scale)
+
+                    zp, Fp, n_probes = _probe(merit_at,
                                               space, z_now[j], probe, rng)
                     counts["evals"][j] += n_probes
                     if Fp is not None and Fp < F[j] - probe_tol * ref:
@@ -711,7 +728,8 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
                                    f"minima" if counts["escapes"][j] else ""))
                 elif outcome[j] == 2:
                     inner[j] = (False, f"no decrease found along the projected quasi-Newton or steepest-"
-                                       f"descent path at iterate {k}, with projected gradient {pg_inf[j]:.3g} "
+                                       f"descent path at iterate {k}, with projected gradient "
+                                       f"{pg_inf[j]:.3g} "
                                        f"> gtol · |f| = {gtol * ref:.3g} (the objective may be noisy at this "
                                        f"scale: loosen gtol, or tighten the solver tolerance)")
                 else:
@@ -734,7 +752,8 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
             # the next state: stopped starts keep theirs; escaping starts restart from their probe
             active = np.asarray([d is None for d in inner])
             keep = jax.tree_util.tree_map(
-                lambda a, b: jnp.where(jnp.reshape(jnp.asarray(active), (K,) + (1,) * (jnp.ndim(a) - 1)), a, b),
+                lambda a, b: jnp.where(jnp.reshape(jnp.asarray(active), (K,) + (1,) * (jnp.ndim(a) - 1)),
+                                       a, b),
                 new_state, state)
             for j, zp in restart.items():
                 keep = eqx.tree_at(lambda s: (s.z, s.has_prev, s.valid), keep,
@@ -754,11 +773,13 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
             violation = float(np.max(np.abs(np.maximum(c, -lam[j] / mu[j]))))
             converged_inner, message = inner[j]
             if converged_inner and violation <= ctol:
-                final[j] = (True, f"{message}; constraints satisfied and complementary to ctol after {outer + 1} "
+                final[j] = (True, f"{message}; constraints satisfied and complementary to ctol after "
+                                  f"{outer + 1} "
                                   f"multiplier update(s)")
                 continue
             if outer == max_outer - 1 or not np.isfinite(violation):
-                final[j] = (False, f"{message}; after {outer + 1} multiplier update(s) the scaled constraints "
+                final[j] = (False, f"{message}; after {outer + 1} multiplier update(s) the scaled "
+                                   f"constraints "
                                    f"are violated or not complementary by {violation:.3g} > ctol = {ctol:g}")
                 continue
             lam[j] = np.maximum(0.0, lam[j] + mu[j] * c)

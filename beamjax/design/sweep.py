@@ -57,7 +57,8 @@ def _design_values(scene, values):
         shape = tuple(jnp.shape(scene.get(path)))
         v = np.asarray(v, dtype=np.asarray(scene.get(path)).dtype)
         if v.shape[1:] != shape or v.ndim != len(shape) + 1:
-            raise SceneError(f"{path}: sweep values need shape (n_designs,{''.join(f' {s},' for s in shape)}) "
+            dims = "".join(f" {s}," for s in shape)
+            raise SceneError(f"{path}: sweep values need shape (n_designs,{dims}) "
                              f"with the input's shape {shape} after the design axis; got {v.shape}")
         if n is not None and v.shape[0] != n:
             raise ValueError(f"{path}: {v.shape[0]} designs, but an earlier path has {n}: every path "
@@ -72,7 +73,8 @@ def grid(axes: Mapping[str, np.ndarray]) -> dict:
     (the last path varies fastest)."""
     paths = list(axes)
     arrays = [np.asarray(axes[p]) for p in paths]
-    index = np.stack(np.meshgrid(*[np.arange(len(a)) for a in arrays], indexing="ij"), -1).reshape(-1, len(paths))
+    index = np.stack(np.meshgrid(*[np.arange(len(a)) for a in arrays], indexing="ij"), -1)
+    index = index.reshape(-1, len(paths))
     return {p: a[index[:, i]] for i, (p, a) in enumerate(zip(paths, arrays))}
 
 

@@ -1,4 +1,4 @@
-"""Generalized-α time integration of the constrained beam system (FORMULATION §7–8).
+"""Generalized-α time integration of the constrained beam system (docs/formulation.md §7–8).
 
 The scheme is the Arnold–Brüls form (Géradin & Cardona 2001) of Chung & Hulbert's generalized-α,
 applied to the index-3 system [P85]–[P86] with augmented-Lagrangian joints:
@@ -17,7 +17,7 @@ so the iteration matrix is (F35) S_t = β'M + γ'C_t + K_t with β' = (1 − α_
 full tangents (closed-form inertia tangents, K_λ of the joints); ``iteration_matrix="paper"``
 uses the paper's iteration mass TᵀJT and drops C_t, the inertia part of K_t and K_λ.
 
-Scaling of the augmented Lagrangian (FORMULATION §8): k = p = s, with s = β' m̄ + k̄ computed once
+Scaling of the augmented Lagrangian (docs/formulation.md §8): k = p = s, with s = β' m̄ + k̄ computed once
 at t₀ (m̄ the mean nodal mass, k̄ the mean |diag K_t| over translational DOFs): the 1/(βh²)
 factor keeps the conditioning independent of h (Bottasso, Bauchau & Cardona 2007). Converged
 results do not depend on k and p. Convergence: one relative residual ‖R‖ / (‖f_ext‖ + ‖reactions‖
@@ -72,7 +72,7 @@ def _leaf(x) -> jax.Array:
 
 
 class DynamicSettings(eqx.Module):
-    """Settings of a transient solve (SCENES.md [analysis], kind = "dynamic").
+    """Settings of a transient solve (docs/scenes.md, [analysis] kind = "dynamic").
 
     Attributes:
         t_end: end time (> 0).
@@ -83,7 +83,7 @@ class DynamicSettings(eqx.Module):
         max_cuts: halvings of a failing step before the run stops.
         every: store every n-th step.
         chunk: stored steps per compiled chunk (progress and streaming between chunks).
-        iteration_matrix: "full" (default) or "paper" (FORMULATION §5, §7).
+        iteration_matrix: "full" (default) or "paper" (docs/formulation.md §5, §7).
         line_search: step halvings of a Newton iteration whose residual grew.
         newton: "modified" (default) or "full" (`newton_solve`): "modified" keeps the factored
             iteration matrix across iterations and time steps and factors it anew only when
@@ -391,7 +391,7 @@ run_chunk = solver_jit(_run_chunk)  # XLA options: beamjax/_config.py
 
 
 def _initial_state(model, settings: DynamicSettings):
-    """State at t = 0 from rest, and the scaling k = p of the joints (FORMULATION §7–8)."""
+    """State at t = 0 from rest, and the scaling k = p of the joints (docs/formulation.md §7–8)."""
     dtype = model.X.dtype
     am, af, gamma, beta = alpha_coefficients(jnp.asarray(settings.rho_inf, dtype))
     h = settings.dt
@@ -419,7 +419,7 @@ _start = solver_jit(_initial_state)
 
 
 def initial_state(model, settings: DynamicSettings):
-    """The state at rest at t = 0 and the joints' scaling k (FORMULATION §7–8), compiled."""
+    """The state at rest at t = 0 and the joints' scaling k (docs/formulation.md §7–8), compiled."""
     return _start(model, settings)
 
 

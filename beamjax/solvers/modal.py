@@ -25,7 +25,7 @@ of :mod:`beamjax.linalg`:
 The loop is a ``lax.while_loop``. Cost per iteration O(n_blocks w^2 b^2 p + n p^2): ``p`` banded
 solves and matvecs and ``p x p`` dense algebra. No ``n x n`` array is formed anywhere.
 
-Matrices (FORMULATION §8, ``beamjax.linalg`` conventions): ``K_band`` and ``M_band`` are
+Matrices (docs/formulation.md §8, ``beamjax.linalg`` conventions): ``K_band`` and ``M_band`` are
 ``(n_blocks, 2w+1, b, b)`` band arrays (their half-bandwidths may differ, e.g. a lumped ``M`` with
 ``w = 0``), symmetric. ``K`` may be an indefinite saddle-point matrix ``[[K, B^T], [B, 0]]`` whose
 Lagrange-multiplier blocks (ordered after the nodes they couple; padded multiplier rows are
@@ -381,7 +381,7 @@ class ModalSolution(SolverResult):
 @solver_jit
 def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int = 200, shift=0.0,
                    tol: float = 1e-10) -> ModalSolution:
-    """Lowest natural frequencies of ``model`` about the state ``z`` (FORMULATION §5, §7).
+    """Lowest natural frequencies of ``model`` about the state ``z`` (docs/formulation.md §5, §7).
 
     ``K`` is the full tangent at ``z`` (material, geometric k_G and load stiffness, the joints'
     [[pBᵀB + K_λ, kBᵀ], [kB, 0]] blocks), so a pre-loaded configuration (a static equilibrium at

@@ -10,7 +10,7 @@ Each iteration solves the block-banded linear system with the O(N) factorisation
 `beamjax.linalg`, then takes the full Newton step or, if the residual grew, backtracks (halving the
 step up to ``line_search`` times).
 
-Convergence (SCENES.md, [analysis]): the relative residual ‖r‖ / ref ≤ ``tolerance``, where ``ref``
+Convergence (docs/scenes.md, [analysis]): the relative residual ‖r‖ / ref ≤ ``tolerance``, where ``ref``
 is supplied by the caller (‖f_ext‖ + ‖reactions‖ (+ ‖inertia‖)). A step whose residual stalls at the
 floating-point floor above ``tolerance`` — the increment is at round-off size relative to the state
 and no longer shrinks — is accepted with status ``RESULTS.roundoff`` (the achieved residual is

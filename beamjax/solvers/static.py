@@ -1,4 +1,4 @@
-"""Nonlinear statics: load stepping with Newton–Raphson and step cutting (FORMULATION §4–6).
+"""Nonlinear statics: load stepping with Newton–Raphson and step cutting (docs/formulation.md §4–6).
 
 The load factor t goes from 0 to 1 in ``steps`` equal steps. One algorithm, traced: `advance`
 takes the solve from one scheduled load factor to the next as a ``lax.while_loop`` over tries —
@@ -47,7 +47,7 @@ _REACH_ULPS = 64
 
 
 class StaticSettings(eqx.Module):
-    """Settings of a static solve (SCENES.md [analysis]).
+    """Settings of a static solve (docs/scenes.md, [analysis]).
 
     Attributes:
         steps: number of equal load steps from load factor 0 to 1 (>= 1).
@@ -113,7 +113,7 @@ def _joint_scaling(model):
 
 
 def stiffness_scale(model):
-    """The augmented-Lagrangian scaling k = p of the static solve (FORMULATION §8): the model's
+    """The augmented-Lagrangian scaling k = p of the static solve (docs/formulation.md §8): the model's
     translational stiffness scale with joints (compiled), 1 without."""
     if not model.n_joints:
         return jnp.asarray(1.0, model.X.dtype)
@@ -152,7 +152,7 @@ def _load_step(model, z, t, k, settings: StaticSettings):
 def load_step(model, z, t, k, settings: StaticSettings):
     """One static load step to load factor ``t`` from the converged state ``z`` (n_blocks, 6).
 
-    ``k`` is the augmented-Lagrangian scaling (k = p, FORMULATION §8). Returns a `NewtonResult`
+    ``k`` is the augmented-Lagrangian scaling (k = p, docs/formulation.md §8). Returns a `NewtonResult`
     whose ``q`` (the block state z) has its rotation vectors rescaled to |θ| ≤ π (F36).
     """
     return _load_step(model, z, t, k, settings)
