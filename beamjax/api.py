@@ -292,7 +292,8 @@ def _failure_arrays(scene, model, data) -> dict:
     out = {}
     for b, f, n in beam_ranges(model, scene.output_beams):
         section = sections[section_of[b]]
-        X, triads = jnp.asarray(model.X[f:f + n], jnp.float64), jnp.asarray(model.triads[f:f + n], jnp.float64)
+        X = jnp.asarray(model.X[f:f + n], jnp.float64)
+        triads = jnp.asarray(model.triads[f:f + n], jnp.float64)
         fails = _failure_program(section, X, triads, jnp.asarray(data[f"beams/{b}/x"], jnp.float64),
                                  jnp.asarray(data[f"beams/{b}/rotation"], jnp.float64), criteria)
         for c, (index, wall, ply) in fails.items():

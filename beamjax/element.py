@@ -378,7 +378,8 @@ def _analytic(X_e, E_e, q_e, D, quadrature):
         xi_arg = xi_arg + wl * m
         for i, c in zip((1, 2), cs):
             e = e_hat[:, :, i]
-            cross_term = jnp.einsum("ja,jb->jab", e, c) - jnp.sum(c * e, 1)[:, None, None] * jnp.eye(3, dtype=e.dtype)
+            cross_term = (jnp.einsum("ja,jb->jab", e, c)
+                          - jnp.sum(c * e, 1)[:, None, None] * jnp.eye(3, dtype=e.dtype))
             spin = spin + wl * cross_term
         # k_M (F26) and ell B^T G B (F27) in the split ordering [u1, u2, theta1, theta2]
         Bu, Bt = _B_split(f, e_hat, T)

@@ -41,8 +41,8 @@ import numpy as np
 import equinox as eqx
 
 from ._util import is_concrete
-from .rotation import (kinematics, second_coefficients, skew, tangent, tangent_derivative, tangent_derivative_rate,
-                       tangent_second_derivative)
+from .rotation import (kinematics, second_coefficients, skew, tangent, tangent_derivative,
+                       tangent_derivative_rate, tangent_second_derivative)
 
 __all__ = [
     "reference_inertia",
@@ -327,7 +327,8 @@ def element_inertia_tangents(X_e, E_e, q_e, v_e, a_e, m, J, lumped=False):
     ell, c, J_nodes = _element_data(X_e, E_e, q_e, m, J, lumped)
     q, v, a = (jnp.reshape(x, (2, 6))[:, 3:] for x in (q_e, v_e, a_e))
 
-    K, C, M = (0.5 * ell * x for x in jax.vmap(rotational_inertia_tangents)(J_nodes, q, v, a))  # (2, 3, 3) each
+    # (2, 3, 3) each
+    K, C, M = (0.5 * ell * x for x in jax.vmap(rotational_inertia_tangents)(J_nodes, q, v, a))
     dtype = K.dtype
 
     def blocks(rot, trans=None):
@@ -411,7 +412,8 @@ class PointMass(eqx.Module):
             if not np.all(np.isfinite(Jn)):
                 raise ValueError("inertia has non-finite entries")
             if np.max(np.abs(Jn - Jn.T)) > 1e-12 * scale:
-                raise ValueError("inertia must be symmetric (a 3x3 inertia tensor), got an unsymmetric matrix")
+                raise ValueError("inertia must be symmetric (a 3x3 inertia tensor), "
+                                 "got an unsymmetric matrix")
             lo = float(np.min(np.linalg.eigvalsh(0.5 * (Jn + Jn.T))))
             if lo < -1e-12 * scale:
                 raise ValueError(

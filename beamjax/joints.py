@@ -210,7 +210,8 @@ def _rotated_hessian(theta, coeffs, T, a, y):
     """(3,3) ``d^2 (y . Lambda(theta) v)/d theta^2`` at ``a = Lambda v``, ``y`` fixed:
     ``Xi(theta; a x y) + T skew(y) skew(a) T^T`` (from ``d a = -skew(a) T^T d theta``, F17, F18)."""
     eye = jnp.eye(3, dtype=a.dtype)
-    return tangent_derivative(theta, jnp.cross(a, y), coeffs) + _mm(_mm(T, jnp.outer(a, y) - _mm(a, y) * eye), T.T)
+    return (tangent_derivative(theta, jnp.cross(a, y), coeffs)
+            + _mm(_mm(T, jnp.outer(a, y) - _mm(a, y) * eye), T.T))
 
 
 def _dot_hessian(kin, a0, b0, w):

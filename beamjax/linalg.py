@@ -23,9 +23,9 @@ Solver
     for ``w <= 1``), so the factored matrix is block tridiagonal in blocks of ``g b``: on XLA:CPU a
     scan step costs a few µs whatever its size, so for ``w = 2`` (beams with joints) half the
     steps with a 3-block instead of a 5-block window cost less (about 0.6 times the factor + solve
-    time of ungrouped blocks on the 2 x 16 and 2 x 128 bi-pendulums). Grouping a ``w = 1`` matrix too would speed a single
-    solve about as much, but it quadruples the pivot-block arithmetic, which is what batched
-    (vmapped) solves pay for. It is one
+    time of ungrouped blocks on the 2 x 16 and 2 x 128 bi-pendulums). Grouping a ``w = 1`` matrix
+    too would speed a single solve about as much, but it quadruples the pivot-block arithmetic,
+    which is what batched (vmapped) solves pay for. It is one
     ``lax.scan`` over block rows carrying the trailing ``w x w`` window of the Schur complement:
     ``O(n_blocks w^2 b^3)`` flops, ``O(n_blocks w b^2)`` memory, compile time independent of
     ``n_blocks``. :func:`band_solve` / :func:`band_solve_transpose` are ``O(n_blocks w b^2)`` scans.
@@ -451,7 +451,8 @@ def empty_factors(n_blocks: int, w: int, b: int, dtype=float) -> BandFactors:
     """Zero :class:`BandFactors` with the shapes that :func:`band_factor` gives for an
     ``(n_blocks, 2w+1, b, b)`` band: a placeholder for a loop that carries factors (e.g. a
     modified Newton iteration) before any matrix was factored. Nothing is traced but shapes."""
-    shape = jax.ShapeDtypeStruct((_static_int(n_blocks, "n_blocks"), 2 * _static_int(w, "w") + 1, b, b), dtype)
+    shape = jax.ShapeDtypeStruct((_static_int(n_blocks, "n_blocks"), 2 * _static_int(w, "w") + 1, b, b),
+                                 dtype)
     return jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(band_factor, shape))
 
 

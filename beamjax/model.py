@@ -185,7 +185,8 @@ def polyline_nodes(points, n_elements: int, e2=None, counts=None):
         raise ValueError(f"points must be a list of at least two 3-vectors, got shape {P.shape}")
     n_seg = P.shape[0] - 1
     if int(n_elements) != n_elements or n_elements < n_seg:
-        raise ValueError(f"elements = {n_elements} must be an integer >= the number of polyline segments ({n_seg})")
+        raise ValueError(f"elements = {n_elements} must be an integer >= the number of polyline segments "
+                         f"({n_seg})")
     seg = P[1:] - P[:-1]
     lengths = xp.linalg.norm(seg, axis=1)
     if xp is np:
@@ -193,7 +194,8 @@ def polyline_nodes(points, n_elements: int, e2=None, counts=None):
             raise ValueError("points must be finite")
         if np.any(lengths <= 0.0):
             k = int(np.argmin(lengths))
-            raise ValueError(f"points {k} and {k + 1} coincide: every polyline segment needs a positive length")
+            raise ValueError(f"points {k} and {k + 1} coincide: "
+                             "every polyline segment needs a positive length")
         k = turn_back_point(P)
         if k is not None:
             raise ValueError(f"points: the polyline turns back on itself at point {k} (a 180° turn has "
@@ -278,9 +280,11 @@ class BeamGeometry(eqx.Module):
         if X.ndim != 2 or X.shape[1] != 3 or X.shape[0] < 2:
             raise ValueError(f"beam {name!r}: X must have shape (n >= 2, 3), got {X.shape}")
         if triads.shape != (X.shape[0], 3, 3):
-            raise ValueError(f"beam {name!r}: triads must have shape {(X.shape[0], 3, 3)}, got {triads.shape}")
+            raise ValueError(f"beam {name!r}: triads must have shape {(X.shape[0], 3, 3)}, "
+                             f"got {triads.shape}")
         if not isinstance(section, AbstractSection):
-            raise ValueError(f"beam {name!r}: section must be a beamjax section, got {type(section).__name__}")
+            raise ValueError(f"beam {name!r}: section must be a beamjax section, "
+                             f"got {type(section).__name__}")
         self.name, self.X, self.triads, self.section = str(name), X, triads, section
 
 
@@ -301,7 +305,8 @@ class Support(eqx.Module):
             raise ValueError(f"support dofs {dofs} must be distinct indices in 0..5 ({', '.join(DOF_NAMES)})")
         self.at = (str(at[0]), int(at[1]))
         self.dofs = dofs
-        self.values = jnp.zeros(len(dofs)) if values is None else jnp.asarray(values, float).reshape(len(dofs))
+        self.values = (jnp.zeros(len(dofs)) if values is None
+                       else jnp.asarray(values, float).reshape(len(dofs)))
 
 
 class Load(eqx.Module):
@@ -365,7 +370,8 @@ class JointSpec(eqx.Module):
 
     def __init__(self, kind, b, a=None, axis=None, axis2=None, angle_history=None):
         if kind not in _joints.JOINT_KINDS:
-            raise ValueError(f"joint kind {kind!r} is not valid; choose one of {', '.join(_joints.JOINT_KINDS)}")
+            raise ValueError(f"joint kind {kind!r} is not valid; "
+                             f"choose one of {', '.join(_joints.JOINT_KINDS)}")
         self.kind = kind
         self.a = None if a is None else (str(a[0]), int(a[1]))
         self.b = (str(b[0]), int(b[1]))
@@ -467,7 +473,8 @@ class Model(eqx.Module):
         """(q (n, 6), λ (n_joints, 6)) -> z (n_blocks, 6)."""
         z = jnp.zeros((self.n_blocks, 6), q.dtype).at[self.node_block.array].set(q)
         if self.n_joints:
-            z = z.at[self.joint_block.array].set(jnp.zeros((self.n_joints, 6), q.dtype) if lam is None else lam)
+            z = z.at[self.joint_block.array].set(
+                jnp.zeros((self.n_joints, 6), q.dtype) if lam is None else lam)
         return z
 
     @property
@@ -535,7 +542,8 @@ class Model(eqx.Module):
         """Kinetic energy (scalar) of the beams (docs/formulation.md §5 discretisation) and point masses."""
         X_e, E_e, q_e = self._element_data(q)
         v_e = v[self.connectivity.array].reshape(-1, 12)
-        ke = jax.vmap(lambda x, e, qq, vv, m, J: _inertia.element_kinetic_energy(x, e, qq, vv, m, J, self.lumped_mass))
+        ke = jax.vmap(
+            lambda x, e, qq, vv, m, J: _inertia.element_kinetic_energy(x, e, qq, vv, m, J, self.lumped_mass))
         total = jnp.sum(ke(X_e, E_e, q_e, v_e, self.m, self.J))
         for pm, node in zip(self.point_masses, self.point_mass_nodes):
             total = total + pm.kinetic_energy(q[node], v[node])
@@ -552,7 +560,8 @@ class Model(eqx.Module):
         return mass
 
     def dead_translational_forces(self, t, ramp=True):
-        """(n, 3) nodal forces of gravity, dead nodal and distributed forces at ``t`` (docs/formulation.md §6).
+        """(n, 3) nodal forces of gravity, dead nodal and distributed forces at ``t``
+        (docs/formulation.md §6).
 
         ``ramp``: statics (t is the load factor; loads without history scale with it) or dynamics
         (t is time; loads without history and gravity are constant)."""
@@ -596,7 +605,8 @@ class Model(eqx.Module):
     def internal_forces(self, q):
         """(n, 6) assembled internal force vector Σ r_e (F26)."""
         X_e, E_e, q_e = self._element_data(q)
-        r = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(X_e, E_e, q_e, self.D)
+        r = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(
+            X_e, E_e, q_e, self.D)
         return self._scatter_elements(r)
 
     # -- the assembled system ---------------------------------------------------------------------
@@ -631,11 +641,13 @@ class Model(eqx.Module):
         band = jnp.zeros((self.n_blocks, 2 * self.w + 1, 6, 6), q.dtype) if matrix else None
         if stiffness and matrix:
             r_e, k_e = jax.vmap(
-                lambda x, e, qq, d: _element.element_residual_and_tangent(x, e, qq, d, self.quadrature, self.tangent)
+                lambda x, e, qq, d: _element.element_residual_and_tangent(
+                    x, e, qq, d, self.quadrature, self.tangent)
             )(X_e, E_e, q_e, self.D)
             band = _add_blocks(band, k_e.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
         else:
-            r_e = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(X_e, E_e, q_e, self.D)
+            r_e = jax.vmap(lambda x, e, qq, d: _element.element_residual(x, e, qq, d, self.quadrature))(
+                X_e, E_e, q_e, self.D)
         f_ext = self.external_forces(q, t, ramp)
         r = self._scatter_elements(r_e) - f_ext
         f_ine = None
@@ -648,17 +660,20 @@ class Model(eqx.Module):
             c = self.connectivity.array
             v_e, a_e = v[c].reshape(-1, 12), a[c].reshape(-1, 12)
             lm = self.lumped_mass
-            f_e = jax.vmap(lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_force(x, e, qq, vv, aa, m, J, lm))(
-                X_e, E_e, q_e, v_e, a_e, self.m, self.J)
+            f_e = jax.vmap(
+                lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_force(x, e, qq, vv, aa, m, J, lm)
+            )(X_e, E_e, q_e, v_e, a_e, self.m, self.J)
             if matrix:
                 if full:
                     Kq, Cv, Ma = jax.vmap(
-                        lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_tangents(x, e, qq, vv, aa, m, J, lm)
+                        lambda x, e, qq, vv, aa, m, J: _inertia.element_inertia_tangents(
+                            x, e, qq, vv, aa, m, J, lm)
                     )(X_e, E_e, q_e, v_e, a_e, self.m, self.J)
                     S = bp * Ma + gp * Cv + (Kq if stiffness else 0.0)
                 else:
-                    S = bp * jax.vmap(lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm))(
-                        X_e, E_e, q_e, self.m, self.J)
+                    S = bp * jax.vmap(
+                        lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm)
+                    )(X_e, E_e, q_e, self.m, self.J)
                 band = _add_blocks(band, S.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), ids, self.w)
             f_ine = self._scatter_elements(f_e)
             for pm, node in zip(self.point_masses, self.point_mass_nodes):
@@ -726,8 +741,9 @@ class Model(eqx.Module):
                             for j in idx])
             qB = jnp.stack([q[self.joint_nodes[j][1]] for j in idx])
             lam_g = jnp.stack([lam[j, :nc] for j in idx])
-            res = jax.vmap(lambda jt, a, b, l: _joints.augmented_lagrangian_terms(jt, a, b, t, l, k, p, full=full))(
-                stacked, qA, qB, lam_g)
+            res = jax.vmap(
+                lambda jt, a, b, l: _joints.augmented_lagrangian_terms(jt, a, b, t, l, k, p, full=full)
+            )(stacked, qA, qB, lam_g)
             for i, j in enumerate(idx):
                 force, Kj, eq, B = (x[i] for x in res)
                 if self.joints[j].grounded:  # the ground has no DOFs: zero the node-A parts
@@ -746,7 +762,8 @@ class Model(eqx.Module):
         M_e = jax.vmap(lambda x, e, qq, m, J: _inertia.element_iteration_mass(x, e, qq, m, J, lm))(
             X_e, E_e, q_e, self.m, self.J)
         band = jnp.zeros((self.n_blocks, 2 * self.w + 1, 6, 6), q.dtype)
-        band = _add_blocks(band, M_e.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4), self._element_block_ids(), self.w)
+        band = _add_blocks(band, M_e.reshape(-1, 2, 6, 2, 6).transpose(0, 1, 3, 2, 4),
+                           self._element_block_ids(), self.w)
         for pm, node in zip(self.point_masses, self.point_mass_nodes):
             band = band.at[self.node_block.array[node], self.w].add(pm.iteration_mass(q[node]))
         n, w = self.n_blocks, self.w
@@ -854,7 +871,8 @@ def _resolve_node(at, ranges, what):
     for name, first, n in ranges:
         if name == beam:
             if not -n <= local < n:
-                raise ValueError(f"{what}: node {local} of beam {beam!r} is out of range; valid: 0..{n - 1} or -1")
+                raise ValueError(f"{what}: node {local} of beam {beam!r} is out of range; "
+                                 f"valid: 0..{n - 1} or -1")
             return first + (local % n)
     raise ValueError(f"{what}: unknown beam {beam!r}; beams: {[r[0] for r in ranges]}")
 

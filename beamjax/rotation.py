@@ -147,8 +147,8 @@ def coefficients(t2):
     # contraction over a table of powers halved the operations but split the element kernels
     # and cost ~40 % of a time step)
     acc = _horner(_SERIES, ts2)
-    c1, c2, c3, dc2, dc3 = (c[..., 0] for c in jnp.split(jnp.where(small[..., None], acc,
-                                                                      jnp.stack(closed, axis=-1)), 5, axis=-1))
+    picked = jnp.where(small[..., None], acc, jnp.stack(closed, axis=-1))
+    c1, c2, c3, dc2, dc3 = (c[..., 0] for c in jnp.split(picked, 5, axis=-1))
     c4 = -dc2 / c2
     return c1, c2, c3, c4, dc2, dc3
 

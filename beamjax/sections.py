@@ -390,7 +390,8 @@ def flow_terms(start, end, C, closed: bool) -> dict:
         M[0, 0] * M[1, 1] - M[0, 1] ** 2)
     phi = jnp.sum(L / a66)
     if closed:
-        a = jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None]) + 2.0 * _signed_area(start, end) * _E_KAPPA1
+        a = (jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None])
+             + 2.0 * _signed_area(start, end) * _E_KAPPA1)
     else:
         a = jnp.zeros(9, C.dtype)
     return {"a": a, "phi": phi, "G": G, "M_inv": M_inv}

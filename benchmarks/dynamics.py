@@ -51,7 +51,8 @@ VARIANTS = [(kind, newton) for newton in NEWTONS for kind in MATRICES]
 
 def bi_pendulum(n_elements):
     """The composite bi-pendulum of FORMULATION §9 with ``n_elements`` per link."""
-    candidate_a = Lamina(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9, G13=8.96e9, G23=3.45e9)
+    candidate_a = Lamina(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9,
+                         G13=8.96e9, G23=3.45e9)
     section = box(1.0, 1.0, laminate=Laminate.from_angles(candidate_a, [45.0, -45.0, -45.0, 45.0], 0.025))
     beams = []
     for i in range(2):
@@ -132,8 +133,8 @@ def main():
     rows = json.loads(OUT.read_text())["rows"] if args.resume and OUT.exists() else []
     done = {(r["n_elements_per_link"], r["iteration_matrix"], r["newton"]) for r in rows}
     print(f"bi-pendulum, dt = {DT} s, {args.steps} steps; times per step are wall (cpu) of a compiled run")
-    print(f"{'N/link':>6s} {'matrix':>6s} {'newton':>8s} {'compile s':>10s} {'step ms':>16s} {'s / sim s':>10s} "
-          f"{'it/step':>8s} {'fact/step':>9s} {'ms / it':>8s}")
+    print(f"{'N/link':>6s} {'matrix':>6s} {'newton':>8s} {'compile s':>10s} {'step ms':>16s} "
+          f"{'s / sim s':>10s} {'it/step':>8s} {'fact/step':>9s} {'ms / it':>8s}")
     for n in [n for n in SIZES if n <= args.max_n]:
         for kind, newton in VARIANTS:
             if (n, kind, newton) in done:

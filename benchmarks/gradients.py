@@ -64,7 +64,8 @@ def statics(n):
 
     x = jnp.array([30.0] * 4 + [-30.0] * 4)
     fwd, rev = jax.jit(twist), jax.jit(jax.grad(twist))
-    row = {"n_elements": n, "forward_compile_s": compile_seconds(fwd, x), "reverse_compile_s": compile_seconds(rev, x)}
+    row = {"n_elements": n, "forward_compile_s": compile_seconds(fwd, x),
+           "reverse_compile_s": compile_seconds(rev, x)}
     row["forward_s"], row["reverse_s"] = timed(fwd, x), timed(rev, x)
     row["ratio"] = row["reverse_s"] / row["forward_s"]
     modes = []
@@ -72,7 +73,8 @@ def statics(n):
         def tip(y):
             s = scene.set("laminates.plus.angles", jnp.concatenate([y, x[m:4]])[:4]) if m <= 4 else scene
             if m > 4:
-                s = scene.set("laminates.plus.angles", y[:4]).set("laminates.minus.angles", jnp.concatenate([y[4:], x[m:]]))
+                s = scene.set("laminates.plus.angles", y[:4]).set(
+                    "laminates.minus.angles", jnp.concatenate([y[4:], x[m:]]))
             r = beamjax.solve(s)
             return jnp.stack([r["beams/b/x"][-1, -1, 2], r["beams/b/rotation"][-1, -1, 0]])
         y = x[:m]
@@ -129,8 +131,9 @@ def main():
     ap.add_argument("--n", type=int, default=8)
     ap.add_argument("--skip-dynamics", action="store_true")
     args = ap.parse_args()
-    out = {"question": __doc__.split("\n\n")[1], "machine": {"platform": platform.platform(),
-           "cpu_count": __import__("os").cpu_count(), "jax": jax.__version__, "backend": jax.default_backend()}}
+    out = {"question": __doc__.split("\n\n")[1],
+           "machine": {"platform": platform.platform(), "cpu_count": __import__("os").cpu_count(),
+                       "jax": jax.__version__, "backend": jax.default_backend()}}
     out["statics"] = statics(args.n)
     print(json.dumps(out["statics"], indent=1))
     if not args.skip_dynamics:

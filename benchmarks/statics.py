@@ -105,8 +105,10 @@ def main():
         row["tip_error_over_L"] = tip_error(model, sol)
         rows.append(row)
         print(
-            f"N={n:5d}  iter {row['iteration_s_analytic'] * 1e3:8.3f} ms (jacfwd {row['iteration_s_jacfwd'] * 1e3:8.3f} ms)"
-            f"  solve {row['solve_s']:7.3f} s ({row['iterations']} it)  step compile {row['load_step_compile_s']:.2f} s"
+            f"N={n:5d}  iter {row['iteration_s_analytic'] * 1e3:8.3f} ms"
+            f" (jacfwd {row['iteration_s_jacfwd'] * 1e3:8.3f} ms)"
+            f"  solve {row['solve_s']:7.3f} s ({row['iterations']} it)"
+            f"  step compile {row['load_step_compile_s']:.2f} s"
             f"  tip err/L {row['tip_error_over_L']:.2e}",
             flush=True,
         )
@@ -117,7 +119,8 @@ def main():
     for h in (1e-2, 1e-3):
         for name, dtype in (("float64", jnp.float64), ("float32", jnp.float32)):
             model = rollup_model(64, h=h).astype(dtype)
-            sol = solve_static(model, StaticSettings(steps=16, max_iterations=30, tolerance=1e-10 if name == "float64" else 1e-5))
+            sol = solve_static(model, StaticSettings(steps=16, max_iterations=30,
+                                                     tolerance=1e-10 if name == "float64" else 1e-5))
             key = f"{name}_h{h:g}"
             precision[key] = {"status": sol.status, "tip_error_over_L": tip_error(model, sol),
                               "iterations": int(sol.iterations.sum()), "message": sol.message}
@@ -126,11 +129,13 @@ def main():
     summary = {}
     by_n = {r["n_elements"]: r for r in rows}
     if 2048 in by_n and 256 in by_n:
-        summary["iteration_ratio_2048_over_256"] = by_n[2048]["iteration_s_analytic"] / by_n[256]["iteration_s_analytic"]
+        summary["iteration_ratio_2048_over_256"] = (by_n[2048]["iteration_s_analytic"]
+                                                    / by_n[256]["iteration_s_analytic"])
         print(f"t_iter(2048) / t_iter(256) = {summary['iteration_ratio_2048_over_256']:.2f} (target <= 9)")
     OUT.parent.mkdir(exist_ok=True)
     OUT.write_text(json.dumps({
-        "machine": f"{platform.machine()} {platform.processor()} cpus={jax.device_count()} {jax.devices()[0].platform}",
+        "machine": f"{platform.machine()} {platform.processor()} cpus={jax.device_count()} "
+                   f"{jax.devices()[0].platform}",
         "jax": jax.__version__,
         "rows": rows,
         "precision": precision,

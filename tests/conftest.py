@@ -7,7 +7,8 @@ kernels). Benchmarks and users keep XLA's defaults.
 
 import os
 
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
+os.environ.setdefault("XLA_FLAGS",
+                      "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
 
 import beamjax  # noqa: E402,F401  (enables float64 before any test builds arrays)
 

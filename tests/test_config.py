@@ -30,7 +30,8 @@ def test_solver_jit_at_top_level_and_nested():
     f = _config.solver_jit(lambda x, n: jnp.sin(x) * n)  # n: a static int (filter_jit)
     x = jnp.linspace(0.0, 1.0, 5)
     np.testing.assert_allclose(f(x, 3), 3 * np.sin(np.linspace(0.0, 1.0, 5)), rtol=1e-15)
-    np.testing.assert_allclose(jax.jit(lambda x: f(x, 2))(x), 2 * np.sin(np.linspace(0.0, 1.0, 5)), rtol=1e-15)
+    np.testing.assert_allclose(jax.jit(lambda x: f(x, 2))(x), 2 * np.sin(np.linspace(0.0, 1.0, 5)),
+                               rtol=1e-15)
     np.testing.assert_allclose(jax.grad(lambda s: f(s, 2))(0.3), 2 * np.cos(0.3), rtol=1e-15)
     np.testing.assert_allclose(jax.vmap(lambda s: f(s, 1))(x), np.sin(np.linspace(0.0, 1.0, 5)), rtol=1e-15)
 

@@ -1,6 +1,7 @@
 """Gradients of a transient solve (issue 5): the composite bi-pendulum's tip position at t = T with
-respect to its ply angles and its ply thickness, reverse mode, against central finite differences of the same solve (h = 1e-2 degrees for angles, 1e-5 m for the thickness; Newton tolerance 1e-12 so that the FD
-quotients of the small x-derivatives are not round-off).
+respect to its ply angles and its ply thickness, reverse mode, against central finite differences of
+the same solve (h = 1e-2 degrees for angles, 1e-5 m for the thickness; Newton tolerance 1e-12 so that
+the FD quotients of the small x-derivatives are not round-off).
 
 A small version of examples/bipendulum.toml (the same links, sections and hinges; 2 elements per
 link, 10 steps of 0.01 s) so that the reverse-mode program (the checkpointed scan of implicitly
@@ -40,7 +41,8 @@ def pendulum():
         r = beamjax.solve(s)
         return r[f"beams/{link}/x"][-1, -1, jnp.array([0, 2])]
 
-    x0 = jnp.concatenate([jnp.asarray(scene.get(f"laminates.{lam}.angles")), jnp.asarray(scene.get(f"laminates.{lam}.thickness")).reshape(1)])
+    x0 = jnp.concatenate([jnp.asarray(scene.get(f"laminates.{lam}.angles")),
+                          jnp.asarray(scene.get(f"laminates.{lam}.thickness")).reshape(1)])
     return scene, tip, x0
 
 

@@ -22,7 +22,8 @@ README = ROOT / "README.md"
 F_LABEL = re.compile(r"\(F[0-9]+[a-z]?\)")
 P_LABEL = re.compile(r"\[P[0-9]+\]")
 # "formulation.md §4", "§4-§5", "§4–6", "§3.2", "§4, §7"
-SECTION_REF = re.compile(r"formulation\.md,? ((?:§ ?[0-9]+(?:\.[0-9]+)?(?:\s*[-–]\s*§?[0-9]+(?:\.[0-9]+)?)?(?:,\s*)?)+)")
+SECTION_REF = re.compile(r"formulation\.md,? ((?:§ ?[0-9]+(?:\.[0-9]+)?"
+                         r"(?:\s*[-–]\s*§?[0-9]+(?:\.[0-9]+)?)?(?:,\s*)?)+)")
 SECTION_NUMBER = re.compile(r"§ ?([0-9]+(?:\.[0-9]+)?)(?:\s*[-–]\s*§?([0-9]+(?:\.[0-9]+)?))?")
 
 FORBIDDEN = [
@@ -82,7 +83,8 @@ def test_every_label_and_section_cited_in_the_code_is_in_the_formulation():
     # each [P#] has a row in the table of the paper's equations
     rows = {line.split("|")[1].strip() for line in lines if line.startswith("| [P")}
     missing = {label: where for label, where in cited_p.items() if label not in rows}
-    assert not missing, f"[P#] labels cited in beamjax/ missing from the table of docs/formulation.md: {missing}"
+    assert not missing, ("[P#] labels cited in beamjax/ missing from the table of docs/formulation.md: "
+                         f"{missing}")
 
     # each §N is a numbered section (## §N) and each §N.M a subsection (### §N.M)
     numbers = set()

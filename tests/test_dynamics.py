@@ -52,7 +52,8 @@ def rigid_double_pendulum(L1, L2, m, J22, t_eval):
         acc = np.linalg.solve(M, f)
         return [w1, w2, acc[0], acc[1]]
 
-    sol = solve_ivp(rhs, (0, t_eval[-1]), [0, 0, 0, 0], t_eval=t_eval, rtol=1e-12, atol=1e-12, method="DOP853")
+    sol = solve_ivp(rhs, (0, t_eval[-1]), [0, 0, 0, 0], t_eval=t_eval, rtol=1e-12, atol=1e-12,
+                    method="DOP853")
     p1, p2 = sol.y[0], sol.y[1]
     return np.stack([L1 * np.cos(p1) + L2 * np.cos(p2), -(L1 * np.sin(p1) + L2 * np.sin(p2))], 1)
 
@@ -67,7 +68,8 @@ def double_pendulum_runs():
     for dt in (0.02, 0.01, 0.005):
         # the paper's iteration matrix compiles faster; the converged steps are the same (the
         # default "full" matrix is exercised by the bi-pendulum example)
-        sol = solve_dynamic(model, DynamicSettings(t_end=1.0, dt=dt, rho_inf=0.9, chunk=100, iteration_matrix="paper"))
+        sol = solve_dynamic(model, DynamicSettings(t_end=1.0, dt=dt, rho_inf=0.9, chunk=100,
+                                                   iteration_matrix="paper"))
         assert sol.status == "success", sol.message
         tip = np.asarray(model.X[-1])[[0, 2]] + sol.q[:, -1, [0, 2]]
         ref = rigid_double_pendulum(L, L, float(m), float(J[1, 1]), sol.time)
@@ -92,7 +94,8 @@ def test_hinge_constraint_drift(double_pendulum_runs):
     sol, _ = runs[0.005]
     L = 10.0
     # the hinge between the links: end of link 1 and start of link 2 stay together
-    gap = np.linalg.norm(sol.q[:, model.beam_range("link1")[1] - 1, :3] - sol.q[:, model.beam_range("link2")[0], :3], axis=1)
+    gap = np.linalg.norm(sol.q[:, model.beam_range("link1")[1] - 1, :3]
+                         - sol.q[:, model.beam_range("link2")[0], :3], axis=1)
     assert np.max(gap) < 1e-8 * L
     # the ground hinge keeps the first node at the origin
     assert np.max(np.abs(sol.q[:, 0, :3])) < 1e-8 * L
@@ -120,8 +123,8 @@ def swing_runs():
         # ρ∞ = 1: a fine step; ρ∞ < 1: a coarse step (25 per period) so that the numerical
         # dissipation of the swing itself (not only of the elastic modes) is visible
         dt = period / 200 if rho == 1.0 else period / 25
-        sol = solve_dynamic(model, DynamicSettings(t_end=float(10 * period), dt=float(dt), rho_inf=rho, chunk=250,
-                                                   iteration_matrix="paper"))
+        sol = solve_dynamic(model, DynamicSettings(t_end=float(10 * period), dt=float(dt), rho_inf=rho,
+                                                   chunk=250, iteration_matrix="paper"))
         assert sol.status == "success", sol.message
         out[rho] = sol
     return model, out
@@ -164,7 +167,8 @@ def test_start_compiles_the_time_step_program(double_pendulum_runs):
     from beamjax.solvers.dynamic import start
 
     model, runs = double_pendulum_runs
-    settings = DynamicSettings(t_end=0.2, dt=0.02, rho_inf=0.9, chunk=7, iteration_matrix="paper")  # a new program
+    # a new program
+    settings = DynamicSettings(t_end=0.2, dt=0.02, rho_inf=0.9, chunk=7, iteration_matrix="paper")
     initial = start(model, settings)
     compiles = []
 
@@ -228,7 +232,8 @@ def test_static_solve_builds_no_mass_and_no_multipliers(monkeypatch):
     monkeypatch.setattr(joints, "augmented_lagrangian_terms", boom)
     sec = stiff_box(E=1e9)
     X, tr = polyline_nodes([[0, 0, 0], [2, 0, 0]], 4)
-    model = build_model([BeamGeometry("b", X, tr, sec)], [Support(("b", 0))], [Load("force", [0, 0, 1e3], at=("b", -1))])
+    model = build_model([BeamGeometry("b", X, tr, sec)], [Support(("b", 0))],
+                        [Load("force", [0, 0, 1e3], at=("b", -1))])
     sol = solve_static(model, StaticSettings(steps=1))
     assert sol.status == "success"
 

@@ -276,11 +276,13 @@ def test_point_mass_force_mass_and_energy():
     np.testing.assert_allclose(M[:3, :3], 4.0 * np.eye(3), atol=0)
     np.testing.assert_allclose(Kt[:, :3], 0.0, atol=0)  # nothing depends on u
     np.testing.assert_allclose(Ct[:, :3], 0.0, atol=0)  # nor on u_dot
-    for mine, ref in zip((Kt, Ct, Mt), jax.jacfwd(ine.node_inertia_force, argnums=(2, 3, 4))(4.0, J, q, v, a)):
+    for mine, ref in zip((Kt, Ct, Mt),
+                         jax.jacfwd(ine.node_inertia_force, argnums=(2, 3, 4))(4.0, J, q, v, a)):
         np.testing.assert_allclose(mine, ref, rtol=0, atol=1e-13 * float(jnp.max(jnp.abs(ref))))
     # f = M a + f_gyr(a = 0): the inertia force is affine in the acceleration
     np.testing.assert_allclose(f, M @ a + f_gyr, rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(T, 2.0 * v[:3] @ v[:3] + ine.rotational_kinetic_energy(J, q[3:], v[3:]), rtol=1e-14)
+    np.testing.assert_allclose(T, 2.0 * v[:3] @ v[:3] + ine.rotational_kinetic_energy(J, q[3:], v[3:]),
+                               rtol=1e-14)
     assert body.at == ("arm", -1)
     point = ine.PointMass(("arm", -1), 1.5)  # same static fields: no recompilation
     f_point = _body_kernels(point, q, v, a)[0]

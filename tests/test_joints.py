@@ -251,7 +251,8 @@ def test_hessian_term_and_full_stiffness_match_finite_differences():
     H, (_, K_full, _, B) = hessians(j, qA, qB)
     H, K_full, B = np.asarray(H), np.asarray(K_full), np.asarray(B)
     np.testing.assert_allclose(H, H.T, rtol=0, atol=1e-14)
-    H_ad = np.asarray(jax.jit(jax.hessian(lambda q: w @ j.constraint(q[:6], q[6:], t)))(np.concatenate([qA, qB])))
+    H_ad = np.asarray(jax.jit(jax.hessian(lambda q: w @ j.constraint(q[:6], q[6:], t)))(
+        np.concatenate([qA, qB])))
     np.testing.assert_allclose(H, H_ad, rtol=0, atol=1e-13 * max(1.0, np.abs(H).max()))
     # central differences of the weighted jacobian B^T w (fixed w)
     q = np.concatenate([qA, qB])

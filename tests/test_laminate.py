@@ -218,7 +218,8 @@ def test_abd_and_AH_against_difference_formulas():
 def test_one_layer_shear_correction_equals_parabolic():
     lam = Laminate.from_angles(MAT_A, [0.0], 0.1)
     np.testing.assert_allclose(
-        np.asarray(transverse_shear(lam)), np.asarray(transverse_shear(lam, shear_correction=5 / 6)), rtol=1e-14
+        np.asarray(transverse_shear(lam)), np.asarray(transverse_shear(lam, shear_correction=5 / 6)),
+        rtol=1e-14
     )
 
 
@@ -316,7 +317,8 @@ def test_constructors_agree():
     l2 = Laminate.from_angles(list(mats), a, t)
     l3 = Laminate.from_plies(list(zip(mats, a, t)))
     for lam in (l2, l3):
-        np.testing.assert_array_equal(np.asarray(reduced_wall_matrix(lam)), np.asarray(reduced_wall_matrix(l1)))
+        np.testing.assert_array_equal(np.asarray(reduced_wall_matrix(lam)),
+                                      np.asarray(reduced_wall_matrix(l1)))
         assert lam.n_plies == 3 and lam.angles.dtype == jnp.float64 and lam.thicknesses.shape == (3,)
     l4 = Laminate.from_angles(MAT_B, [30, 30], 0.02)
     np.testing.assert_array_equal(np.asarray(l4.thicknesses), [0.02, 0.02])
@@ -357,7 +359,8 @@ def test_grad_C_vs_central_differences(hoop):
             args_m = [A0, T0]
             args_p[argnum] = x0 + dx
             args_m[argnum] = x0 - dx
-            fd = (np.asarray(f(*map(jnp.asarray, args_p))) - np.asarray(f(*map(jnp.asarray, args_m)))) / (2 * h)
+            fd = (np.asarray(f(*map(jnp.asarray, args_p)))
+                  - np.asarray(f(*map(jnp.asarray, args_m)))) / (2 * h)
             np.testing.assert_allclose(J[..., k], fd, rtol=1e-6, atol=1e-7 * np.max(np.abs(J)))
         assert np.max(np.abs(J)) > 0
 
@@ -370,7 +373,8 @@ def test_grad_other_kernels_vs_central_differences():
         mu0, mu1, mu2 = mass_moments(lam)
         AH = transverse_shear(lam)
         return jnp.concatenate(
-            [A.ravel() / 1e9, B.ravel() / 1e7, D.ravel() / 1e5, AH.ravel() / 1e8, jnp.stack([mu0 / 100, mu1, mu2 * 10])]
+            [A.ravel() / 1e9, B.ravel() / 1e7, D.ravel() / 1e5, AH.ravel() / 1e8,
+             jnp.stack([mu0 / 100, mu1, mu2 * 10])]
         )
 
     Ja, Jt = jax.jacrev(g, argnums=(0, 1))(jnp.asarray(A0), jnp.asarray(T0))
@@ -392,7 +396,8 @@ def test_grad_no_nan_at_special_layups():
         f = lambda a, t: jnp.sum(reduced_wall_matrix(Laminate.from_angles(MAT_A, a, t)))  # noqa: E731
         ga, gt = jax.grad(f, argnums=(0, 1))(jnp.array(a), jnp.array([0.05, 0.05]))
         assert np.all(np.isfinite(np.asarray(ga))) and np.all(np.isfinite(np.asarray(gt)))
-    g = jax.grad(lambda t: jnp.sum(reduced_wall_matrix(Laminate.from_angles(Isotropic(1.0, 0.3, 1.0), [0.0], t))))
+    g = jax.grad(
+        lambda t: jnp.sum(reduced_wall_matrix(Laminate.from_angles(Isotropic(1.0, 0.3, 1.0), [0.0], t))))
     assert np.isfinite(float(g(0.1)))
 
 
@@ -485,7 +490,8 @@ def test_length_mismatch_names_lengths():
 
 @pytest.mark.parametrize("bad", [0.0, -0.01, float("nan"), float("inf")])
 def test_bad_thickness_names_ply(bad):
-    with pytest.raises(ValueError, match=r"Laminate ply 2: thickness = .* is invalid: need a finite thickness > 0"):
+    with pytest.raises(ValueError,
+                       match=r"Laminate ply 2: thickness = .* is invalid: need a finite thickness > 0"):
         Laminate.from_angles(MAT_A, [0, 45, 90], [0.01, 0.01, bad])
     with pytest.raises(ValueError, match=r"Laminate ply 0: thickness"):
         Laminate.from_angles(MAT_A, [0, 45, 90], bad)
@@ -510,12 +516,14 @@ def test_bad_material_and_ply_tuple():
 
 def test_bad_options_list_valid_ones():
     lam = Laminate.from_angles(MAT_A, [0.0], 0.01)
-    with pytest.raises(ValueError, match=re.escape("hoop = 'Mss' is invalid; valid options: 'Nss', 'Nss_Mss'")):
+    with pytest.raises(ValueError,
+                       match=re.escape("hoop = 'Mss' is invalid; valid options: 'Nss', 'Nss_Mss'")):
         reduced_wall_matrix(lam, hoop="Mss")
     with pytest.raises(ValueError, match=re.escape("shear = 'A55' is invalid; valid options: 'AH55', 'Nsn'")):
         reduced_wall_matrix(lam, shear="A55")
     for k in (0.0, -1.0, float("nan"), [0.8, 0.9], "five-sixths"):
-        with pytest.raises(ValueError, match=r"shear_correction = .* is invalid: need None .* or a finite float > 0"):
+        with pytest.raises(ValueError,
+                           match=r"shear_correction = .* is invalid: need None .* or a finite float > 0"):
             transverse_shear(lam, shear_correction=k)
 
 

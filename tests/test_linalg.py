@@ -221,7 +221,8 @@ def test_singular_pivot_is_reported_inside_jit():
     assert not bool(core.ok()) and not float(core.pivot_ratio) > 1e-13
     ok, ratio, _ = _status(band)  # grouped: the multiplier shares the last pivot block, solvable
     assert bool(ok)
-    np.testing.assert_allclose(_everything(band, np.ones(36))["x"], np.linalg.solve(A, np.ones(36)), rtol=1e-9)
+    np.testing.assert_allclose(_everything(band, np.ones(36))["x"], np.linalg.solve(A, np.ones(36)),
+                               rtol=1e-9)
     # a singular matrix (that free-free chain alone) is reported by band_factor too
     ok, ratio, _ = _status(la.band_from_dense(A[:33, :33], 3, 2))
     assert not bool(ok) and not float(ratio) > 1e-13

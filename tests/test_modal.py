@@ -39,7 +39,8 @@ def timoshenko_frequencies(n, L, EI, GA, rho_A, rho_I):
     matrix (module docstring)."""
 
     def system(w):
-        return np.array([[0, 1, 1 / GA, 0], [0, 0, 0, 1 / EI], [-rho_A * w**2, 0, 0, 0], [0, -rho_I * w**2, -1, 0]])
+        return np.array([[0, 1, 1 / GA, 0], [0, 0, 0, 1 / EI],
+                         [-rho_A * w**2, 0, 0, 0], [0, -rho_I * w**2, -1, 0]])
 
     def det(w):  # start vectors (V, M)(0) = (1, 0), (0, 1); need (V, M)(L) = 0
         return np.linalg.det(expm(system(w) * L)[2:, 2:])
@@ -48,13 +49,15 @@ def timoshenko_frequencies(n, L, EI, GA, rho_A, rho_I):
     grid = np.linspace(0.5, 130.0, 2600) * w_ref
     values = [det(w) for w in grid]
     roots = [brentq(det, a, b, xtol=1e-13 * w_ref)
-             for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:]) if np.sign(fa) != np.sign(fb)]
+             for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:])
+             if np.sign(fa) != np.sign(fb)]
     assert len(roots) >= n
     return np.array(roots[:n]) / (2 * np.pi)
 
 
 def euler_bernoulli_frequencies(n, L, EI, rho_A):
-    beta_L = np.array([brentq(lambda b: 1 + np.cos(b) * np.cosh(b), (k + 0.5) * np.pi - 1, (k + 0.5) * np.pi + 1)
+    beta_L = np.array([brentq(lambda b: 1 + np.cos(b) * np.cosh(b),
+                              (k + 0.5) * np.pi - 1, (k + 0.5) * np.pi + 1)
                        for k in range(n)])
     return beta_L**2 * np.sqrt(EI / (rho_A * L**4)) / (2 * np.pi)
 
@@ -65,7 +68,8 @@ def rayleigh_tension_coefficient():
     s = (np.sinh(b) - np.sin(b)) / (np.cosh(b) + np.cos(b))
     d1 = lambda x: b * (np.sinh(b * x) + np.sin(b * x) - s * (np.cosh(b * x) - np.cos(b * x)))  # noqa: E731
     d2 = lambda x: b**2 * (np.cosh(b * x) + np.cos(b * x) - s * (np.sinh(b * x) + np.sin(b * x)))  # noqa: E731
-    return quad(lambda x: d1(x) ** 2, 0, 1, epsrel=1e-12)[0] / quad(lambda x: d2(x) ** 2, 0, 1, epsrel=1e-12)[0]
+    return (quad(lambda x: d1(x) ** 2, 0, 1, epsrel=1e-12)[0]
+            / quad(lambda x: d2(x) ** 2, 0, 1, epsrel=1e-12)[0])
 
 
 def classify(shapes):
@@ -106,7 +110,8 @@ def test_cantilever_frequencies_match_timoshenko_and_torsion(cantilever):
         ref = timoshenko_frequencies(4, L, EI, GA, m, rho_I)
         eb = euler_bernoulli_frequencies(4, L, EI, m)
         for i in range(4):
-            print(f"  {plane}[{i + 1}] {fe[i]:10.3f} {ref[i]:11.3f} {(fe[i] / ref[i] - 1) * 100:7.3f}% {eb[i]:10.3f}")
+            print(f"  {plane}[{i + 1}] {fe[i]:10.3f} {ref[i]:11.3f} "
+                  f"{(fe[i] / ref[i] - 1) * 100:7.3f}% {eb[i]:10.3f}")
         np.testing.assert_allclose(fe, ref, rtol=5e-3)
         # shear and rotary inertia matter here: Euler–Bernoulli would fail the same tolerance
         assert eb[3] / ref[3] - 1 > 0.04
@@ -133,6 +138,7 @@ def test_axial_preload_shifts_first_frequency(cantilever):
         f = np.asarray(sol.frequencies)[classify(np.asarray(sol.shapes)).index("bend_z")]
         change, rayleigh = f / f0 - 1, np.sqrt(1 + c * p) - 1
         changes[p] = change
-        print(f"  P L²/EI = {p:+.2f}: f = {f:.4f} Hz, change {change * 100:+.4f}% (Rayleigh {rayleigh * 100:+.4f}%)")
+        print(f"  P L²/EI = {p:+.2f}: f = {f:.4f} Hz, change {change * 100:+.4f}% "
+              f"(Rayleigh {rayleigh * 100:+.4f}%)")
         assert abs(change / rayleigh - 1) < 0.02
     assert changes[0.05] > 0 > changes[-0.05]

@@ -135,7 +135,8 @@ def test_random_spd_band_matches_scipy():
     K = _random_spd_band(rng, n_blocks, b, 0.5)
     M = _random_spd_band(rng, n_blocks, b, 3.0)
     ref_vals, ref_vecs = sla.eigh(K, M, subset_by_index=[0, 5])
-    sol = solve(band_from_dense(jnp.asarray(K), b, 1), band_from_dense(jnp.asarray(M), b, 1), 6, 200, None, 0.0, 1e-10)
+    sol = solve(band_from_dense(jnp.asarray(K), b, 1), band_from_dense(jnp.asarray(M), b, 1),
+                6, 200, None, 0.0, 1e-10)
     np.testing.assert_allclose(sol.eigenvalues, ref_vals, rtol=1e-8)
     _assert_same_modes(sol.modes, ref_vecs, M, atol=1e-8)
     _assert_m_orthonormal(sol.modes, M, atol=1e-11)
@@ -173,7 +174,8 @@ def test_cantilever_beam_with_element_stiffness_and_inertia(lumped):
         M[s, s] += m_e[e]
     K[:6], K[:, :6], M[:6], M[:, :6] = 0.0, 0.0, 0.0, 0.0
     K[:6, :6] = np.eye(6)  # clamped node: identity K, zero M
-    sol = solve(band_from_dense(jnp.asarray(K), 6, 1), band_from_dense(jnp.asarray(M), 6, 1), 6, 200, None, 0.0, 1e-10)
+    sol = solve(band_from_dense(jnp.asarray(K), 6, 1), band_from_dense(jnp.asarray(M), 6, 1),
+                6, 200, None, 0.0, 1e-10)
     lam = np.asarray(sol.eigenvalues)
     h, th = L / n_el, np.pi / (2 * n_el)
     torsion = 4 * GJ / (J1 * h**2) * np.sin(th / 2) ** 2
@@ -335,7 +337,8 @@ def test_vmap_and_forward_mode():
     Kb, Mb = _small_bands(K_PARAMS, M_PARAMS)
     eig = lambda s: band_eigenpairs(s * Kb, Mb, 3)[0]
     lam, dlam = jax.jit(jax.vmap(lambda s: jax.jvp(eig, (s,), (1.0,))))(scales)
-    base = np.linalg.eigh(np.asarray(_chain(K_PARAMS, M_PARAMS)[0]) / np.sqrt(np.outer(M_PARAMS, M_PARAMS)))[0][:3]
+    base = np.linalg.eigh(np.asarray(_chain(K_PARAMS, M_PARAMS)[0])
+                          / np.sqrt(np.outer(M_PARAMS, M_PARAMS)))[0][:3]
     np.testing.assert_allclose(lam, scales[:, None] * base, rtol=1e-11)
     np.testing.assert_allclose(dlam, np.tile(base, (3, 1)), rtol=1e-9)
 
@@ -353,7 +356,8 @@ def test_surplus_subspace_directions_and_missing_modes():
     assert np.all(np.asarray(sol.residual[:8]) <= 1e-10)
     assert np.isnan(float(sol.eigenvalues[8])) and not bool(sol.converged)
     np.testing.assert_allclose(sol.modes[:8, :4], 0.0, atol=0)
-    assert default_subspace(3, N_SMALL) == 11 and default_subspace(6, 1000) == 14 and default_subspace(20, 1000) == 40
+    assert (default_subspace(3, N_SMALL) == 11 and default_subspace(6, 1000) == 14
+            and default_subspace(20, 1000) == 40)
 
 
 def _max_intermediate_size(jaxpr):

@@ -155,7 +155,8 @@ def test_invalid_options():
 def test_dynamic_settings_name_the_newton_key():
     from beamjax.solvers.dynamic import DynamicSettings
 
-    with pytest.raises(ValueError, match="analysis.newton = 'quasi' is invalid; choose one of full, modified"):
+    with pytest.raises(ValueError,
+                       match="analysis.newton = 'quasi' is invalid; choose one of full, modified"):
         DynamicSettings(t_end=1.0, dt=1e-3, newton="quasi")
     with pytest.raises(ValueError, match="analysis.refactor_after = 0 is invalid"):
         DynamicSettings(t_end=1.0, dt=1e-3, refactor_after=0)

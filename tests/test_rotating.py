@@ -128,7 +128,8 @@ def linear_spin_up(t_eval, omega, t_spin):
 
     def rates(t, y):
         ramp = t < t_spin
-        w = np.where(ramp, omega / t_spin * (t - t_spin / (2 * np.pi) * np.sin(2 * np.pi * t / t_spin)), omega)
+        w = np.where(ramp, omega / t_spin * (t - t_spin / (2 * np.pi) * np.sin(2 * np.pi * t / t_spin)),
+                     omega)
         alpha = np.where(ramp, omega / t_spin * (1 - np.cos(2 * np.pi * t / t_spin)), 0.0)
         q, qd = y[:n], y[n:]
         return np.concatenate([qd, Minv @ (-(K0 + w**2 * (G - M)) @ q - alpha * f)])
@@ -186,7 +187,8 @@ def test_spin_up_matches_linear_rotating_beam(spin_up):
     late = t > 15.5
     amp, amp_lin = np.max(np.abs(v[late])), np.max(np.abs(v_lin[late]))
     err = np.max(np.abs(v - v_lin))
-    print(f"\nspin-up tip deflection: peak {v[i]:.4f} m at {t[i]:.2f} s (linear {v_lin[j]:.4f} m at {t[j]:.2f} s), "
+    print(f"\nspin-up tip deflection: peak {v[i]:.4f} m at {t[i]:.2f} s "
+          f"(linear {v_lin[j]:.4f} m at {t[j]:.2f} s), "
           f"max |v − v_lin| = {err:.2e} m; residual amplitude after 15.5 s {amp * 1e3:.3f} mm "
           f"(linear {amp_lin * 1e3:.3f} mm)")
     assert v[i] < -0.5 and np.all(v[t < 15] <= 0.01)
@@ -315,7 +317,8 @@ def test_paper_iteration_matrix_costs():
     assert modified.status == "success" and np.max(modified.iterations) <= 20, modified.message  # no step cut
     np.testing.assert_allclose(modified.q[:, :, :3], full.q[:, :, :3], atol=1e-6 * L)
     np.testing.assert_array_equal(full.factorizations, full.iterations)  # full Newton
-    assert np.sum(modified.factorizations) <= 1.01 * np.sum(full.factorizations)  # it falls back to full Newton
+    # it falls back to full Newton
+    assert np.sum(modified.factorizations) <= 1.01 * np.sum(full.factorizations)
 
     full, paper = rows["planar", "full"], rows["planar", "paper"]
     t_fail = min(full.time[-1], paper.time[-1])
@@ -326,7 +329,8 @@ def test_paper_iteration_matrix_costs():
     gap = np.max(np.abs(paper.q[:n, :, :3] - full.q[:n, :, :3]), axis=(1, 2))
     early = full.time[:n] <= 8.0
     assert np.max(gap[early]) < 1e-8 * L  # the same answer ...
-    assert abs(np.mean(paper.iterations[1:n][early[1:]]) / np.mean(full.iterations[1:n][early[1:]]) - 1) < 0.05
+    assert abs(np.mean(paper.iterations[1:n][early[1:]])
+               / np.mean(full.iterations[1:n][early[1:]]) - 1) < 0.05
     assert np.max(full.iterations[:n][full.time[:n] < t_fail - 0.5]) <= 8  # Newton converges fast ...
     # ... but two trajectories that differ by round-off drift apart macroscopically before the
     # failure: the discrete dynamics is unstable, not the Newton solve

@@ -383,7 +383,8 @@ def test_second_derivative_kernels_match_jacfwd():
     sides of SERIES_T2 and at theta = 0."""
     t2 = jnp.array([0.0, 1e-12, 1e-3, 0.7, 3.9999, 4.0, 4.5, 9.0, 30.0])
     got = jax.jit(jax.vmap(lambda x: jnp.stack(second_coefficients(x))))(t2)
-    ref = jax.jit(jax.vmap(lambda x: jnp.stack([jax.grad(lambda y: coefficients(y)[i])(x) for i in (4, 5)])))(t2)
+    ref = jax.jit(jax.vmap(
+        lambda x: jnp.stack([jax.grad(lambda y: coefficients(y)[i])(x) for i in (4, 5)])))(t2)
     np.testing.assert_allclose(got, ref, rtol=4e-15, atol=0)
     np.testing.assert_allclose(got[0], [1 / 360, 1 / 2520], rtol=1e-15)
     th = jnp.concatenate([_random_thetas(8, seed=5), jnp.array([[0.0, 0.0, 0.0], [2.5, -1.0, 0.3]])])

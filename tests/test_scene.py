@@ -556,8 +556,8 @@ def test_invalid_dynamic_and_modal_keys():
     assert (s.t_end, float(s.dt), float(s.rho_inf), s.iteration_matrix, s.newton, s.max_cuts, s.every,
             s.chunk, s.tolerance, s.max_iterations) == (2.0, 1e-3, 0.8, "paper", "full", 2, 4, 50, 1e-8, 12)
     assert "analysis: dynamic (tolerance = 1e-08, max_iterations = 12, t_end = 2.0, dt = 0.001, " \
-           "rho_inf = 0.8, iteration_matrix = 'paper', newton = 'full', lumped_mass = True, max_cuts = 2)" in \
-           scene.describe()
+           "rho_inf = 0.8, iteration_matrix = 'paper', newton = 'full', lumped_mass = True, " \
+           "max_cuts = 2)" in scene.describe()
     d["analysis"] = {"kind": "dynamic", "t_end": 1.0, "dt": 1e-3}
     s = load_scene(d).dynamic_settings()  # solver defaults; rho_inf an array (no recompiles)
     assert (float(s.rho_inf), s.iteration_matrix, s.newton, s.every) == (0.9, "full", "modified", 4)
@@ -744,7 +744,8 @@ def test_describe():
 def _polyline_and_arc_scene():
     return load_scene({
         "sections": {"tube": {"shape": "matrix", "mass": 1.0, "inertia": np.diag([2e-3, 1e-3, 1e-3]).tolist(),
-                              "classical": {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4, "EI2": 2e4, "EI3": 3e4}}},
+                              "classical": {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4,
+                                            "EI2": 2e4, "EI3": 3e4}}},
         "beams": [{"name": "bent", "points": [[0, 0, 0], [3, 0, 0], [5, 2, 1], [6, 2, 4]],
                    "elements": 6, "section": "tube", "e2": [0, 0, 1]},
                   {"name": "curved", "points": [[0, 0, 2]], "arc": {"center": [0, 5, 2], "angle": 60.0},
@@ -755,7 +756,8 @@ def _polyline_and_arc_scene():
 
 def test_polyline_turning_back_is_refused_with_its_key():
     d = {"sections": {"s": {"shape": "matrix", "mass": 1.0, "inertia": np.diag([2e-3, 1e-3, 1e-3]).tolist(),
-                            "classical": {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4, "EI2": 2e4, "EI3": 3e4}}},
+                            "classical": {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4,
+                                          "EI2": 2e4, "EI3": 3e4}}},
          "beams": [{"name": "b", "points": [[0, 0, 0], [2, 0, 0], [1, 0, 0]], "elements": 4, "section": "s"}],
          "supports": [{"at": "b:start", "fix": "all"}], "analysis": {"kind": "static"}}
     with pytest.raises(SceneError, match=r"^beams.0.points: the polyline turns back on itself at point 1"):
@@ -774,8 +776,8 @@ def test_traced_beam_geometry_equals_the_eager_one_and_has_derivatives():
     np.testing.assert_allclose(traced.X, eager.X, rtol=0, atol=1e-14)
     np.testing.assert_allclose(traced.triads, eager.triads, rtol=0, atol=1e-14)
     triads = np.asarray(eager.triads)
-    np.testing.assert_allclose(np.einsum("nji,njk->nik", triads, triads), np.broadcast_to(np.eye(3), triads.shape),
-                               atol=1e-14)  # orthonormal
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", triads, triads),
+                               np.broadcast_to(np.eye(3), triads.shape), atol=1e-14)  # orthonormal
     P = scene.get("beams.0.points")
     # node 1 = P0 + (P1 - P0)/2: dX1/dP1 = dX1/dP0 = I/2
     dX1 = jax.jit(jax.jacfwd(lambda p: scene.set("beams.0.points", p).build_model().X[1]))(P)
@@ -786,5 +788,6 @@ def test_traced_beam_geometry_equals_the_eager_one_and_has_derivatives():
     d = jax.jit(jax.grad(lambda a: scene.set("beams.1.arc.angle", a).build_model().X[end, 0]))(60.0)
     assert float(d) == pytest.approx(5 * np.cos(np.pi / 3) * np.pi / 180, rel=1e-12)
     # triads are smooth in e2 (finite derivatives through the parallel transport)
-    g = jax.jit(jax.jacfwd(lambda e: scene.set("beams.0.e2", e).build_model().triads))(jnp.array([0.0, 0.0, 1.0]))
+    g = jax.jit(jax.jacfwd(lambda e: scene.set("beams.0.e2", e).build_model().triads))(
+        jnp.array([0.0, 0.0, 1.0]))
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 0

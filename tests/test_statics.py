@@ -48,7 +48,8 @@ def test_linear_cantilever_bending_and_shear(bar):
     for direction, (iEI, iGA) in {2: (1, 4), 1: (2, 3)}.items():  # z-force: EI = D11, GA = D44
         F = np.zeros(3)
         F[direction] = P
-        sol = solve_static(cantilever(bar, L, 64, [Load("force", F, at=("beam", -1))]), StaticSettings(steps=1))
+        sol = solve_static(cantilever(bar, L, 64, [Load("force", F, at=("beam", -1))]),
+                           StaticSettings(steps=1))
         assert sol.status == "success"
         EI, GA = D[iEI, iEI], D[iGA, iGA]
         w_exact = P * L**3 / (3 * EI) + P * L / GA
@@ -64,10 +65,12 @@ def test_linear_cantilever_bending_and_shear(bar):
 def test_linear_cantilever_axial_and_torsion(bar):
     D = np.asarray(bar.stiffness())
     L = 2.0
-    sol = solve_static(cantilever(bar, L, 64, [Load("force", [1e3, 0, 0], at=("beam", -1))]), StaticSettings(steps=1))
+    sol = solve_static(cantilever(bar, L, 64, [Load("force", [1e3, 0, 0], at=("beam", -1))]),
+                       StaticSettings(steps=1))
     assert abs(tip(sol)[0] - 1e3 * L / D[0, 0]) / (1e3 * L / D[0, 0]) < 1e-3
     T = 10.0
-    sol = solve_static(cantilever(bar, L, 64, [Load("moment", [T, 0, 0], at=("beam", -1))]), StaticSettings(steps=1))
+    sol = solve_static(cantilever(bar, L, 64, [Load("moment", [T, 0, 0], at=("beam", -1))]),
+                       StaticSettings(steps=1))
     assert abs(tip(sol)[3] - T * L / D[5, 5]) / (T * L / D[5, 5]) < 1e-3
 
 
@@ -185,10 +188,12 @@ def linear_beam_tip(D6, L, F, M, n=4001):
     x = np.linspace(0.0, L, n)
     F, M = np.asarray(F, float), np.asarray(M, float)
     m = M[None, :] + np.cross((L - x)[:, None] * np.array([1.0, 0, 0]), F[None, :])
-    S = np.stack([np.full_like(x, F[0]), m[:, 1], -m[:, 2], np.full_like(x, F[1]), np.full_like(x, F[2]), m[:, 0]], 1)
+    S = np.stack([np.full_like(x, F[0]), m[:, 1], -m[:, 2],
+                  np.full_like(x, F[1]), np.full_like(x, F[2]), m[:, 0]], 1)
     e = S @ C.T
     dtheta = np.stack([e[:, 5], e[:, 1], -e[:, 2]], 1)
-    theta = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (dtheta[1:] + dtheta[:-1]) * np.diff(x)[:, None], 0)])
+    theta = np.concatenate([np.zeros((1, 3)),
+                            np.cumsum(0.5 * (dtheta[1:] + dtheta[:-1]) * np.diff(x)[:, None], 0)])
     du = np.stack([e[:, 0], e[:, 3] + theta[:, 2], e[:, 4] - theta[:, 1]], 1)
     u = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (du[1:] + du[:-1]) * np.diff(x)[:, None], 0)])
     return u[-1], theta[-1]
@@ -242,7 +247,8 @@ def test_coupling_signs():
                        StaticSettings(steps=1))
     assert tip(cus)[3] > 0
     # no bending–twist in CUS (linear theory: exactly zero)
-    cus_z = solve_static(cantilever(composite_box("CUS"), L, 16, [Load("force", [0, 0, 1e3], at=("beam", -1))]),
+    cus_z = solve_static(cantilever(composite_box("CUS"), L, 16,
+                                    [Load("force", [0, 0, 1e3], at=("beam", -1))]),
                          StaticSettings(steps=1))
     assert abs(tip(cus_z)[3]) < 1e-4 * abs(tip(cas)[3])  # zero in linear theory; 2nd order only
 
@@ -278,9 +284,11 @@ def test_follower_force_keeps_direction_in_the_material_frame(bar):
     section's E3 in the deformed state is parallel to the applied force, so the residual force
     balance holds in the rotated frame (checked against a dead-load solve: they differ)."""
     P = 2e5
-    dead = solve_static(cantilever(bar, 1.0, 16, [Load("force", [0, 0, P], at=("beam", -1))]), StaticSettings(steps=8))
+    dead = solve_static(cantilever(bar, 1.0, 16, [Load("force", [0, 0, P], at=("beam", -1))]),
+                        StaticSettings(steps=8))
     foll = solve_static(
-        cantilever(bar, 1.0, 16, [Load("force", [0, 0, P], at=("beam", -1), follower=True)]), StaticSettings(steps=8)
+        cantilever(bar, 1.0, 16, [Load("force", [0, 0, P], at=("beam", -1), follower=True)]),
+        StaticSettings(steps=8)
     )
     assert foll.status == "success" and dead.status == "success"
     # clamp reaction equals the follower force rotated by the tip rotation

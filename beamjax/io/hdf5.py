@@ -191,7 +191,8 @@ def dataset_shapes(path) -> dict:
     return {k: shape for k, (shape, _) in describe_file(path)["datasets"].items()}
 
 
-def write_sweep(path, values: Mapping[str, np.ndarray], data: Mapping[str, np.ndarray], attrs: Mapping) -> None:
+def write_sweep(path, values: Mapping[str, np.ndarray], data: Mapping[str, np.ndarray],
+                attrs: Mapping) -> None:
     """One HDF5 file for a sweep of B designs: ``/sweep/<key path>`` (B, ...) the swept inputs
     (the coordinates; dots of the key path kept in the dataset name), and every results dataset
     of :class:`~beamjax.results.Results` under its usual path with a leading design axis B

@@ -382,19 +382,19 @@ def _check_objects(scene: Scene) -> None:
     as SceneError prefixed with the key path."""
     st, pa = scene.structure, scene.params
     mats, lams = {}, {}
-    for table, build in (("materials", lambda n: _material(st["materials"][n], pa["materials"][n])),
+    for group, build in (("materials", lambda n: _material(st["materials"][n], pa["materials"][n])),
                          ("laminates", lambda n: _laminate_of(st["laminates"][n],
                                                               pa["laminates"][n], mats)),
                          ("sections", lambda n: _build_section(st["sections"][n],
                                                                pa["sections"][n], mats, lams))):
-        built = {"materials": mats, "laminates": lams, "sections": {}}[table]
-        for name in st[table]:
+        built = {"materials": mats, "laminates": lams, "sections": {}}[group]
+        for name in st[group]:
             try:
                 built[name] = build(name)
             except SceneError:
                 raise
             except ValueError as e:
-                raise SceneError(f"{table}.{name}: {e}") from None
+                raise SceneError(f"{group}.{name}: {e}") from None
 
 
 def load_scene(source) -> Scene:

@@ -51,7 +51,6 @@ differentiated; ``jax.grad`` and ``jax.jacfwd`` both work). Mode shapes are retu
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import lax
