@@ -18,7 +18,7 @@ that a failed or interrupted run keeps every step it finished. A solver failure 
   the scene's static settings, stored as step 0), with the joints' multipliers of that equilibrium
   (λ = joint force / k, k the scaling the static solver used), so their K_λ is included.
 * ``precision = "float32"``: the model is cast with ``Model.astype(jnp.float32)`` and every
-  kernel keeps float32 (its accuracy is measured in ``tests/test_results.py`` and
+  kernel keeps float32 (its accuracy is measured in ``tests/unit/test_results.py`` and
   ``benchmarks/statics.py``).
 """
 

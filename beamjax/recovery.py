@@ -199,6 +199,7 @@ def _pad(x, K, axis, value=0.0):
     return jnp.pad(x, pad, constant_values=value)
 
 
+@eqx.filter_jit
 def recover(section: ThinWalledSection, eps) -> PlyRecovery:
     """The ply-level state of ``section`` under the generalized strains ``eps`` (9,).
 

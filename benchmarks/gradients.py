@@ -5,7 +5,7 @@ forward solve, for statics and for a transient of the composite bi-pendulum; how
 pass's memory grow with the number of time steps (with and without the checkpointed scan); and
 when is forward mode (jvp, one pass per design variable) cheaper than reverse mode?
 
-* statics: the 10 m CAS box cantilever of tests/test_design.py (8 ply angles), N elements, 2 load
+* statics: the 10 m CAS box cantilever of tests/validation/test_design.py (8 ply angles), N elements, 2 load
   steps; forward = the traced static solve (jit), reverse = jax.grad of the tip twist.
 * dynamics: the bi-pendulum (examples/bipendulum.toml, N elements per link), t_end = 1 s at
   dt = 0.01 (100 steps); reverse = jax.grad of the tip's lateral position w.r.t. the 4 ply angles.
@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+sys.path.insert(0, str(pathlib.Path(__file__).parent.parent / "tests" / "validation"))
 sys.path.insert(0, str(pathlib.Path(__file__).parent.parent / "tests"))
 import beamjax  # noqa: E402
 from beamjax.solvers.dynamic import dynamic_trajectory  # noqa: E402

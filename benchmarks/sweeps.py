@@ -6,7 +6,7 @@ one device and sharded over 2 (CPU devices made with
 ``--xla_force_host_platform_device_count=2``), compared with a Python loop of single (jitted,
 already compiled) solves?
 
-* static: the CAS box cantilever of tests/test_design.py, 8 elements, 2 load steps, the 4 ply
+* static: the CAS box cantilever of tests/validation/test_design.py, 8 elements, 2 load steps, the 4 ply
   angles of one laminate swept;
 * transient: the bi-pendulum, 2 elements per link, 20 steps of 0.01 s.
 
@@ -33,6 +33,7 @@ def run(max_batch, kind):
     import jax.numpy as jnp
     import numpy as np
 
+    sys.path.insert(0, str(pathlib.Path(__file__).parent.parent / "tests" / "validation"))
     sys.path.insert(0, str(pathlib.Path(__file__).parent.parent / "tests"))
     sys.path.insert(0, str(pathlib.Path(__file__).parent))
     import beamjax

@@ -6,7 +6,8 @@ Everything here rests on one fact: ``beamjax.solve(scene.set(path, x))`` is a JA
 * :func:`value_and_grad` is ``jax.value_and_grad`` of ``objective(solve(scene with x))``
   (:mod:`beamjax.design.gradients`);
 * :func:`optimize` minimises it over bounded and periodic variables with a projected L-BFGS whose
-  every accepted iterate is feasible and lowers the objective, from one or many starts at once
+  every accepted iterate is feasible and lowers the objective, from one or many starts at once,
+  subject to inequality :class:`Constraint` s on any result by an augmented Lagrangian
   (:mod:`beamjax.design.optimize`);
 * :func:`sweep` evaluates many designs with ``jax.vmap``, sharded over devices and hosts
   (:mod:`beamjax.design.sweep`).

@@ -37,25 +37,19 @@ def converged(results) -> jax.Array:
     return ok
 
 
-def objective_function(scene: Scene, objective: Callable, to_scene: Callable = lambda x: x,
-                       failed_value: float | None = None) -> Callable:
-    """``x -> objective(solve(scene with to_scene(x) set))``, checked to be a scalar.
+def objective_function(scene: Scene, objective: Callable, to_scene: Callable = lambda x: x) -> Callable:
+    """``x -> objective(solve(scene with to_scene(x) set))``, checked to be a scalar; a solve that
+    fails raises at run time (``throw=True``).
 
     Args:
         scene: the scene.
         objective: ``objective(results) -> scalar``.
         to_scene: map from the variables ``x`` to ``{path: value}`` of scene inputs.
-        failed_value: None: a solve that fails raises at run time (``throw=True``). A number
-            (e.g. ``inf``): the solve runs with ``throw=False`` and the function returns this value
-            when any step failed, so that a line search rejects the trial instead of stopping.
     """
     def f(x):
-        results = solve(set_many(scene, to_scene(x)), throw=failed_value is None)
-        out = jnp.asarray(objective(results))
+        out = jnp.asarray(objective(solve(set_many(scene, to_scene(x)))))
         if out.shape != ():
             raise ValueError(f"objective: must return a scalar, got an array of shape {out.shape}")
-        if failed_value is not None:
-            out = jnp.where(converged(results), out, jnp.asarray(failed_value, out.dtype))
         return out
 
     return f

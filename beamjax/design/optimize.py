@@ -623,41 +623,21 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     K, n = Z0.shape
     to_scene = (lambda x: x) if design is None else design
     evaluate_parts = _evaluator(scene, objective, constraints, scenes, to_scene)
-
-    def evaluate(x):
-        f, gs = evaluate_parts(x)
-        return f, (jnp.concatenate(gs) if gs else jnp.zeros((0,), f.dtype))
-
-    evaluate_z = solver_jit(lambda z: evaluate_parts(space.to_x(z)), jax.jit)
-
-    def evaluate_flat(z):
-        f, gs = evaluate_z(z)
-        return np.asarray(f), (np.concatenate([np.asarray(g) for g in gs]) if gs else np.zeros(0))
-
-    # scales of the merit, from the first start (the same merit for every start)
-    f0, parts0 = evaluate_z(jnp.asarray(Z0[0]))
-    f0 = np.asarray(f0)
-    sizes = [int(np.size(g)) for g in parts0]
-    g0 = np.concatenate([np.asarray(g) for g in parts0]) if parts0 else np.zeros(0)
-    m = g0.size
-    labels = [c.name or f"constraint {i}" for i, c in enumerate(constraints)]
-    bounds = np.concatenate([np.full(k, c.upper if c.upper is not None else c.lower, float)
-                             for k, c in zip(sizes, constraints)]) if m else np.zeros(0)
-    given = np.concatenate([np.full(k, np.nan if c.scale is None else c.scale, float)
-                            for k, c in zip(sizes, constraints)]) if m else np.zeros(0)
-    start_value = g0 + (bounds if m else 0.0)  # fn at the start, either side
-    g_scale = np.where(np.isfinite(given), given, np.where(bounds != 0, np.abs(bounds),
-                                                           np.maximum(np.abs(start_value), 1.0)))
-    f_scale = max(abs(float(f0)), 1e-300) if np.isfinite(f0) else 1.0
+    sizes = [int(np.prod(g.shape)) for g in jax.eval_shape(evaluate_parts, x0)[1]]
+    m = sum(sizes)
 
     def merit_z(z, p):
-        f, g = evaluate(space.to_x(z))
-        return _merit(f, g, p[0], p[1], f_scale, g_scale), (f, g)
+        """The merit and (f, g) at z; p = (λ (m,), μ, f_scale, g_scale (m,))."""
+        f, gs = evaluate_parts(space.to_x(z))
+        g = jnp.concatenate(gs) if gs else jnp.zeros((0,), f.dtype)
+        return _merit(f, g, *p), (f, g)
 
     opt = optimizer
     extra_args = isinstance(opt, optax.GradientTransformationExtraArgs)
     step = _make_step(lambda z, p: merit_z(z, p)[0], _value_grad_aux(merit_z, mode), space, opt, extra_args,
                       initial_step, int(max_backtracks))
+    # one compiled program for everything: iterations, the first evaluation and the probes (an
+    # inactive start evaluates its merit, objective and constraints without a line search)
     batched_step = solver_jit(jax.vmap(step), jax.jit)
 
     opt_state = None
@@ -666,6 +646,37 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     state = _State(z=jnp.asarray(Z0), s_prev=jnp.zeros((K, n)), g_prev=jnp.zeros((K, n)),
                    has_prev=jnp.zeros(K, bool), S=jnp.zeros((K, memory, n)), Y=jnp.zeros((K, memory, n)),
                    valid=jnp.zeros((K, memory), bool), active=jnp.ones(K, bool), opt_state=opt_state)
+
+    def parameters(lam, mu, f_scale, g_scale):
+        return (jnp.asarray(lam), jnp.asarray(mu), jnp.full(K, f_scale), jnp.broadcast_to(g_scale, (K, m)))
+
+    def merits_at(points, lam, mu):
+        """The merit of each point (P, n) for multipliers (lam, mu), K points per call."""
+        out = []
+        for i in range(0, len(points), K):
+            chunk = np.asarray(points[i:i + K])
+            z = np.concatenate([chunk, np.repeat(chunk[:1], K - len(chunk), axis=0)])
+            probe = eqx.tree_at(lambda s: (s.z, s.active), state, (jnp.asarray(z), jnp.zeros(K, bool)))
+            F = np.asarray(batched_step(probe, parameters(np.broadcast_to(lam, (K, m)), np.full(K, mu),
+                                                          f_scale, g_scale))[1][0])
+            out.extend(F[:len(chunk)])
+        return np.asarray(out)
+
+    # scales of the merit, from the first start (the same merit for every start)
+    f_scale, g_scale = 1.0, np.ones(m)
+    if m:
+        first = eqx.tree_at(lambda s: s.active, state, jnp.zeros(K, bool))
+        _, (_, _, f0, g0, _, _) = batched_step(first, parameters(np.zeros((K, m)), np.ones(K), 1.0, g_scale))
+        f0, g0 = float(np.asarray(f0)[0]), np.asarray(g0)[0]
+        bounds = np.concatenate([np.full(k, c.upper if c.upper is not None else c.lower, float)
+                                 for k, c in zip(sizes, constraints)])
+        given = np.concatenate([np.full(k, np.nan if c.scale is None else c.scale, float)
+                                for k, c in zip(sizes, constraints)])
+        start_value = g0 + bounds  # fn at the start, either side
+        g_scale = np.where(np.isfinite(given), given,
+                           np.where(bounds != 0, np.abs(bounds), np.maximum(np.abs(start_value), 1.0)))
+        f_scale = max(abs(f0), 1e-300) if np.isfinite(f0) else 1.0
+    labels = [c.name or f"constraint {i}" for i, c in enumerate(constraints)]
     lam, mu = np.zeros((K, m)), np.full(K, 10.0)
     rec = {key: [[] for _ in range(K)] for key in ("f", "g", "F", "pg", "z")}
     counts = {key: np.zeros(K, int) for key in ("evals", "grads", "escapes")}
@@ -681,7 +692,7 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
         F_start = [None] * K
         quiet = np.zeros(K, int)
         steps = 0
-        params = (jnp.asarray(lam), jnp.asarray(mu))
+        params = parameters(lam, mu, f_scale, g_scale)
         state = eqx.tree_at(lambda s: s.active, state, jnp.asarray([d is None for d in inner]))
         while any(d is None for d in inner):
             new_state, (F, pg_inf, f, g, outcome, trials) = batched_step(state, params)
@@ -707,11 +718,8 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
                         inner[j] = (True, f"first-order point (projected gradient {pg_inf[j]:.3g} <= gtol · "
                                           f"|f|) after {k} iterations")
                         continue
-                    def merit_at(z, j=j):
-                        return _merit(*evaluate_flat(z), lam[j], mu[j], f_scale, g_scale)
-
-                    zp, Fp, n_probes = _probe(merit_at,
-                                              space, z_now[j], probe, rng)
+                    zp, Fp, n_probes = _probe(lambda points, j=j: merits_at(points, lam[j], mu[j]), space,
+                                              z_now[j], probe, rng)
                     counts["evals"][j] += n_probes
                     if Fp is not None and Fp < F[j] - probe_tol * ref:
                         if counts["escapes"][j] >= max_escapes:
@@ -848,24 +856,27 @@ def _result(scene, runs, to_scene, labels, sizes, g_scale, ctol, m, seconds) -> 
                           seconds=seconds, best=best)
 
 
-def _probe(merit: Callable, space: _Space, z: np.ndarray, h: float, rng) -> tuple:
-    """The lowest of the merit at z ± h e_i (every coordinate) and z ± h r (two random unit
+def _probe(merits: Callable, space: _Space, z: np.ndarray, h: float, rng) -> tuple:
+    """The lowest merit of the probes z ± h e_i (every coordinate) and z ± h r (two random unit
     directions r), projected into the box (probes the projection does not move away from z are
-    skipped). Returns (point, value, number of evaluations), (None, None, n) when every probe was
-    skipped."""
+    skipped); ``merits(points (P, n)) -> (P,)``. Returns (point, value, number of evaluations),
+    (None, None, 0) when every probe was skipped."""
     n = z.size
     directions = [np.eye(n)[i] for i in range(n)]
     for _ in range(2):
         r = rng.normal(size=n)
         directions.append(r / np.linalg.norm(r))
-    best, best_f, count = None, None, 0
+    points = []
     for d in directions:
         for sign in (1.0, -1.0):
             zp = np.asarray(space.project(z + sign * h * d))
-            if np.max(np.abs(zp - z)) < 0.5 * h * np.max(np.abs(d)):
-                continue
-            fp = float(merit(jnp.asarray(zp)))
-            count += 1
-            if np.isfinite(fp) and (best_f is None or fp < best_f):
-                best, best_f = np.asarray(space.wrap(zp)), fp
-    return best, best_f, count
+            if np.max(np.abs(zp - z)) >= 0.5 * h * np.max(np.abs(d)):
+                points.append(zp)
+    if not points:
+        return None, None, 0
+    values = merits(np.stack(points))
+    values = np.where(np.isfinite(values), values, np.inf)
+    i = int(np.argmin(values))
+    if not np.isfinite(values[i]):
+        return None, None, len(points)
+    return np.asarray(space.wrap(points[i])), float(values[i]), len(points)

@@ -597,7 +597,7 @@ _INTRO = """\
 # Scene reference
 
 <!-- Generated from beamjax/scene/schema.py by `python -m beamjax.scene > docs/scenes.md`;
-     tests/test_scene_schema.py fails when this file differs from the generated text. -->
+     tests/unit/test_scene_schema.py fails when this file differs from the generated text. -->
 
 A *scene* describes one problem: materials, laminates, cross-sections, beams, supports, joints,
 point masses, loads, gravity, one analysis and what to store. It is a TOML file (or the same

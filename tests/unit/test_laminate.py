@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 from beamjax.laminate import (
     Laminate,
     abd,
@@ -21,7 +23,7 @@ from beamjax.laminate import (
 from beamjax.materials import Isotropic, Lamina
 
 # FORMULATION.md §9: candidate A and set B.
-MAT_A = Lamina(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9, G13=8.96e9, G23=3.45e9)
+MAT_A = Lamina(**shared.EGLASS)
 MAT_B = Lamina(E1=38.6e9, E2=8.27e9, G12=4.14e9, nu12=0.26, density=1800.0, G13=4.14e9, G23=3.0e9)
 RTOL = 2e-5  # appendix numbers are printed to 6 significant digits
 

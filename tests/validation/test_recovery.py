@@ -10,13 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 import beamjax
 from beamjax import recovery, sections
 from beamjax.laminate import Laminate
 from beamjax.materials import Isotropic, Lamina, Strength
 
 STRENGTH = Strength(Xt=1.08e9, Xc=6.2e8, Yt=3.9e7, Yc=1.28e8, S=8.9e7)  # an E-glass/epoxy set
-EGLASS = dict(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9, G13=8.96e9, G23=3.45e9)
+EGLASS = shared.EGLASS
 
 
 def lamina(strength=STRENGTH):

@@ -7,10 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 from beamjax.materials import AbstractMaterial, Isotropic, Lamina
 
 # FORMULATION.md §9, candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy).
-MAT_A = dict(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9, G13=8.96e9, G23=3.45e9)
+MAT_A = shared.EGLASS
 MAT_B = dict(E1=38.6e9, E2=8.27e9, G12=4.14e9, nu12=0.26, density=1800.0, G13=4.14e9, G23=3.0e9)
 
 

@@ -1,18 +1,19 @@
 """The beamjax command line: run / check / info, exit codes, and the section summary."""
 
-import pathlib
 import re
 import tomllib
 
 import numpy as np
 import pytest
 
+import shared
+
 import beamjax.cli as cli
 from beamjax.io.hdf5 import read_results
 from beamjax.results import Results
 from beamjax.scene import load_scene
 
-EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "paper_box.toml"
+EXAMPLE = shared.EXAMPLES / "paper_box.toml"
 
 
 def printed_matrix(text: str) -> np.ndarray:

@@ -1,7 +1,6 @@
 """Scenes: parsing, validation (key paths in every message), round trips, Scene.set and its
 derivatives. No solves here (fast)."""
 
-import pathlib
 import tomllib
 
 import equinox as eqx
@@ -9,6 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
+import shared
 
 from beamjax.scene import FrozenDict, Scene, SceneError, load_scene
 
@@ -173,7 +174,7 @@ every = 2
 beams = ["upper"]
 """
 
-EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "paper_box.toml"
+EXAMPLE = shared.EXAMPLES / "paper_box.toml"
 
 
 def full_dict():

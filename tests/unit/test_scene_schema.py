@@ -2,17 +2,18 @@
 error messages that come from the schema. No solves here (fast)."""
 
 import copy
-import pathlib
 import re
 import tomllib
 
 import numpy as np
 import pytest
 
+import shared
+
 from beamjax.scene import SceneError, Scene, load_scene, schema, time_steps
 from beamjax.scene.schema import SCHEMA, numeric_paths, table
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = shared.ROOT
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
 
 _CLASSICAL = {"EA": 1e7, "GA2": 1e6, "GA3": 1e6, "GJ": 1e4, "EI2": 2e4, "EI3": 3e4}

@@ -6,7 +6,7 @@ the FD quotients of the small x-derivatives are not round-off).
 A small version of examples/bipendulum.toml (the same links, sections and hinges; 2 elements per
 link, 10 steps of 0.01 s) so that the reverse-mode program (the checkpointed scan of implicitly
 differentiated generalized-α steps) compiles in about a minute. (Forward mode through the same
-implicit rule is checked on statics in tests/test_design.py; the transient jvp compiles the same
+implicit rule is checked on statics in tests/validation/test_design.py; the transient jvp compiles the same
 rule without the transposition.)
 """
 
@@ -15,10 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 import beamjax
 from beamjax.scene import load_scene
 
-EXAMPLE = __import__("pathlib").Path(__file__).parent.parent / "examples" / "bipendulum.toml"
+pytestmark = pytest.mark.slow  # compiles reverse-mode or long transient programs
+
+EXAMPLE = shared.EXAMPLES / "bipendulum.toml"
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ computation: no derivative code involved). FD steps, chosen where truncation (�
 thickness h = 1e-6 m (relative 4e-5), loads h = 1e-4 relative.
 
 Compiles: the CAS-box static program (its value, jacrev and jvp) and a sharded sweep in a
-subprocess; the transient gradient is its own module (tests/test_design_dynamic.py), the
-optimisation examples run in tests/test_notebooks.py.
+subprocess; the transient gradient is its own module (tests/validation/test_design_dynamic.py), the
+optimisation examples run in tests/repository/test_notebooks.py.
 """
 
 import jax
@@ -15,13 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 import beamjax
 from beamjax.design import Variable, grid, optimize, sweep, value_and_grad
 from beamjax.design.optimize import _space
 from beamjax.scene import SceneError, load_scene
 
-EGLASS = {"kind": "lamina", "E1": 53.78e9, "E2": 17.93e9, "G12": 8.96e9, "G13": 8.96e9, "G23": 3.45e9,
-          "nu12": 0.25, "density": 1968.9}
+EGLASS = shared.EGLASS_TABLE
 
 
 def box_scene(walls=True, elements=8, force=(0.0, 0.0, 2.0e5), steps=2):
@@ -162,7 +163,7 @@ def test_traced_solve_reports_its_status_and_refuses_a_file(cas, tmp_path):
 
 # ----------------------------------------------------------------------------------------------
 # optimisation and sweeps (the optimisation examples (a)-(c) with known answers run, with their
-# assertions, in tests/test_notebooks.py: notebooks/ply_optimisation.ipynb in its quick mode)
+# assertions, in tests/repository/test_notebooks.py: notebooks/ply_optimisation.ipynb in its quick mode)
 # ----------------------------------------------------------------------------------------------
 
 SHARDED_SWEEP = """
@@ -237,10 +238,9 @@ def test_grid_is_an_outer_product():
 def paper_box(elements=4):
     """The box of examples/paper_box.toml (plies [45, -45, -45, 45]) with ``elements`` elements,
     under its tip force alone, one load step."""
-    import pathlib
     import tomllib
 
-    data = tomllib.loads((pathlib.Path(__file__).parent.parent / "examples" / "paper_box.toml").read_text())
+    data = tomllib.loads((shared.EXAMPLES / "paper_box.toml").read_text())
     data["beams"][0]["elements"] = elements
     data["loads"] = [ld for ld in data["loads"] if ld["kind"] == "force"]
     data["analysis"]["steps"] = 1
@@ -304,17 +304,11 @@ def test_optimizer_never_worsens_and_finds_the_axial_layup_from_every_start():
     np.testing.assert_array_equal(out.scene.get("laminates.skin.angles"), out.x["laminates.skin.angles"])
 
 
-def test_optimizer_holds_a_real_bound_and_reports_a_maximum_it_may_not_leave():
-    """Angles boxed in [20, 60] (narrower than their period: a real bound): the optimum is every
-    ply on the lower bound, reached exactly and verified. From the all-90° maximum (unbounded
-    angles) with no escape allowed, the run reports a stationary point that is not a minimum,
-    not converged, and keeps its start."""
-    scene = paper_box(elements=2)
-    out = optimize(scene, tip_deflection, {"laminates.skin.angles": (20.0, 60.0)})
-    assert out.converged, out.message
-    np.testing.assert_array_equal(out.x["laminates.skin.angles"], [20.0] * 4)
-    assert np.all(np.diff(out.history) < 0)
-    top = scene.set("laminates.skin.angles", np.full(4, 90.0))
+def test_optimizer_reports_a_maximum_it_may_not_leave():
+    """From the all-90° maximum (unbounded angles) with no escape allowed, the run reports a
+    stationary point that is not a minimum, not converged, and keeps its start (a real bound held
+    exactly is tested through the CLI, tests/unit/test_cli.py)."""
+    top = paper_box(elements=2).set("laminates.skin.angles", np.full(4, 90.0))
     stuck = optimize(top, tip_deflection, {"laminates.skin.angles": None}, max_escapes=0)
     assert not stuck.converged and "not a minimum" in stuck.message, stuck.message
     assert len(stuck.history) == 1

@@ -8,7 +8,6 @@ beam computation written here.
 """
 
 import json
-import pathlib
 import re
 
 import jax
@@ -16,14 +15,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import shared
+
 from beamjax import sections as S
 from beamjax.laminate import Laminate, reduced_wall_matrix
 from beamjax.materials import Isotropic, Lamina
 
-DATA = pathlib.Path(__file__).parent / "data"
+DATA = shared.DATA
 
 # FORMULATION.md §9: candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy, G23 = 3 GPa).
-MAT_A = Lamina(53.78e9, 17.93e9, 8.96e9, 0.25, 1968.9, G13=8.96e9, G23=3.45e9)
+MAT_A = Lamina(**shared.EGLASS)
 MAT_B = Lamina(38.6e9, 8.27e9, 4.14e9, 0.26, 1800.0, G13=4.14e9, G23=3.0e9)
 ISO = Isotropic(1.0, 0.3, 1.0)
 E_ISO, NU, G_ISO, K_SHEAR = 1.0, 0.3, 1.0 / 2.6, 5.0 / 6.0

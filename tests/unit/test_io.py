@@ -100,6 +100,7 @@ def test_killed_process_leaves_a_readable_file(tmp_path):
     code = f"""
 import os, sys
 sys.path.insert(0, {os.path.dirname(__file__)!r})
+sys.path.insert(0, {os.path.dirname(os.path.dirname(__file__))!r})
 from test_io import synthetic_steps, ATTRS
 from beamjax.io.hdf5 import ResultsWriter
 w = ResultsWriter({str(path)!r}, {{}}, ATTRS)

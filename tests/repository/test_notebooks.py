@@ -4,21 +4,24 @@ holds the outputs of a full run (a reader sees them without running anything).
 
 * notebooks/ply_optimisation.ipynb: (a) the CAS-box twist optimum of a dense sweep recovered within
   0.5°, (b) the minimum tip deflection over four ply angles at every ply along the axis (within
-  1e-3 relative), (c) the bi-pendulum's lateral excursion lowered by the optimiser.
+  1e-3 relative), (c) the bi-pendulum's lateral excursion lowered by the optimiser (in quick mode
+  one forward-mode gradient of it, finite and nonzero).
 * notebooks/tailoring.ipynb (examples/tailoring_cas_spar.toml): the constrained optimum of the
   bending–twist coupling (Tsai–Wu <= 1 under the design load, EI2 >= 2e9) equals the dense sweep's
   (2° grid, the edge of the feasible interval by quadratic interpolation) within an eighth of the
   grid spacing, with the strength constraint active and the stiffness constraint not."""
 
 import json
-import pathlib
 
 import numpy as np
 import pytest
 
-NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+import shared
+
+NOTEBOOKS = sorted((shared.ROOT / "notebooks").glob("*.ipynb"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, monkeypatch):
     monkeypatch.setenv("BEAMJAX_NOTEBOOK_QUICK", "1")
@@ -35,7 +38,8 @@ def test_notebook_runs(path, monkeypatch):
         zero = beamjax.solve(ns["cus"].set("laminates.skin.angles", np.zeros(4)))
         zero = zero["beams/b/x"][-1, -1, 2] * 1e3
         assert abs(ns["res_b"].history[-1] / float(zero) - 1) < 1e-3
-        assert ns["res_c"].history[-1] <= ns["res_c"].history[0]
+        grad = np.asarray(ns["grad_c"]["laminates.skin.angles"])  # quick mode: one gradient of (c)
+        assert np.isfinite(float(ns["value_c"])) and np.all(np.isfinite(grad)) and np.max(np.abs(grad)) > 0
     if path.stem == "tailoring":
         out = ns["out"]
         assert out.converged, out.message

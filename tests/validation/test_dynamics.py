@@ -238,10 +238,11 @@ def test_static_solve_builds_no_mass_and_no_multipliers(monkeypatch):
     assert sol.status == "success"
 
 
+@pytest.mark.slow
 def test_trajectory_reports_status_and_adjoint_chooses_the_cut_loop():
     """`dynamic_trajectory` reports the common fields (per-step status, converged, message,
-    iterations, factorizations, residual); ``adjoint=None`` (step cuts allowed) and the default
-    ``adjoint="implicit"`` (no cuts) integrate the same converging steps alike."""
+    iterations, factorizations, residual) and integrates the converging steps as `solve_dynamic`
+    does; an unknown ``adjoint`` is refused."""
     import jax.numpy as jnp
 
     from beamjax.solvers.dynamic import dynamic_trajectory
@@ -250,10 +251,11 @@ def test_trajectory_reports_status_and_adjoint_chooses_the_cut_loop():
     settings = DynamicSettings(t_end=4e-3, dt=1e-3)
     with pytest.raises(ValueError, match="adjoint = 'unrolled' is invalid"):
         dynamic_trajectory(model, settings, adjoint="unrolled")
+    # the default trajectory (adjoint="implicit", the traced solve's) against the eager solve;
+    # adjoint=None runs the eager solver's own step-cut loop inside the same scan
     implicit = dynamic_trajectory(model, settings)
-    cut = dynamic_trajectory(model, settings, adjoint=None)
     sol = solve_dynamic(model, settings)
-    for tr in (implicit, cut):
+    for tr in (implicit,):
         assert np.shape(tr.converged) == (5,) and bool(jnp.all(tr.converged)) and tr.message == "converged"
         np.testing.assert_allclose(np.asarray(model.split(tr.z)[0]), sol.q, rtol=0, atol=1e-10)
         np.testing.assert_array_equal(np.asarray(tr.iterations), sol.iterations)

@@ -2,18 +2,19 @@
 automatically). Dynamic examples run as a shortened copy (t_end = 0.05) through the README command
 `beamjax run SCENE -o R.h5 --plot R.png`, to keep the test fast."""
 
-import pathlib
 import tomllib
 
 import numpy as np
 import pytest
+
+import shared
 
 import beamjax.cli as cli
 from beamjax.api import solve
 from beamjax.io.hdf5 import read_results
 from beamjax.scene import load_scene
 
-EXAMPLES = sorted((pathlib.Path(__file__).resolve().parents[1] / "examples").glob("*.toml"))
+EXAMPLES = sorted(shared.EXAMPLES.glob("*.toml"))
 SHORT_T_END = 0.05
 
 

@@ -4,11 +4,12 @@ Every test assembles a model through the public model API and solves it with `so
 """
 
 import json
-import pathlib
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
+import shared
 
 from beamjax.laminate import Laminate
 from beamjax.materials import Isotropic, Lamina
@@ -17,7 +18,7 @@ from beamjax.sections import box, rectangle
 from beamjax.solvers.static import StaticSettings, solve_static
 
 # a copy of shared/reference/shell_box_cantilever.json (S8R shell model, CalculiX)
-REFERENCE = pathlib.Path(__file__).resolve().parent / "data" / "shell_box_cantilever.json"
+REFERENCE = shared.DATA / "shell_box_cantilever.json"
 
 
 def cantilever(section, L, n_el, loads, tangent="analytic", quadrature="reduced"):

@@ -26,7 +26,6 @@ by the dynLattice project (tests/data/simo_vu_quoc_spin_up_u2.csv, source in its
 with the modal superposition above, and the time-step convergence is checked too.
 """
 
-from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -34,12 +33,16 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+import shared
+
 from beamjax.inertia import PointMass
 from beamjax.model import BeamGeometry, JointSpec, Load, build_model, polyline_nodes
 from beamjax.sections import matrix
 from beamjax.solvers.dynamic import DynamicSettings, solve_dynamic
 
-DATA = Path(__file__).parent / "data"
+pytestmark = pytest.mark.slow  # compiles reverse-mode or long transient programs
+
+DATA = shared.DATA
 L, EI, RHO_A = 10.0, 1.4e4, 1.2
 SECTION = matrix(classical={"EA": 2.8e7, "GA2": 1e7, "GA3": 1e7, "GJ": 1.4e4, "EI2": EI, "EI3": EI},
                  mass=RHO_A, inertia=np.diag([1.2e-3, 6e-4, 6e-4]))

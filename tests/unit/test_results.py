@@ -6,12 +6,13 @@ paper-box example, the two-beam scene below and its welded variant), so a run of
 compiles three times.
 """
 
-import pathlib
 import tomllib
 
 import jax
 import numpy as np
 import pytest
+
+import shared
 
 from beamjax.api import SolverError, solve
 from beamjax.io.hdf5 import read_results
@@ -19,7 +20,7 @@ from beamjax.results import Results, results_from_static
 from beamjax.scene import load_scene
 from beamjax.solvers.static import solve_static
 
-EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "paper_box.toml"
+EXAMPLE = shared.EXAMPLES / "paper_box.toml"
 P_A = 1000.0  # tip force on beam "a" (N, along z)
 
 
