@@ -62,6 +62,18 @@ def hand_criteria(s, X):
     return ms, th, tw
 
 
+def assert_gradient_matches_central_differences(f, x0, h, label):
+    """jax.grad of the scalar f at x0 against central differences of step h (1e-5 of the largest
+    derivative), and not trivially zero."""
+    g = np.asarray(jax.jit(jax.grad(f))(x0))
+    fj = jax.jit(f)
+    fd = np.array([(float(fj(x0.at[i].add(h))) - float(fj(x0.at[i].add(-h)))) / (2 * h)
+                   for i in range(x0.size)])
+    print(f"\n{label}: grad {g}, FD {fd}")
+    assert np.max(np.abs(g - fd)) < 1e-5 * np.max(np.abs(fd))
+    assert np.max(np.abs(g)) > 0
+
+
 def strains_of(section, forces6):
     """Generalized strains (9,) of a section under the section forces [N, M2, M3, Q2, Q3, M1]."""
     D = np.asarray(section.stiffness())
@@ -209,14 +221,8 @@ def test_failure_index_gradient_wrt_ply_angles_matches_finite_differences():
         eps = jnp.concatenate([jnp.linalg.solve(D[:6, :6], jnp.asarray(forces)), jnp.zeros(3)])
         return recovery.section_failure(recovery.recover(box, eps), "tsai_wu")[0]
 
-    x0 = jnp.array([40.0, -35.0, 10.0, 60.0])
-    g = np.asarray(jax.jit(jax.grad(worst))(x0))
-    f = jax.jit(worst)
-    h = 1e-4
-    fd = np.array([(float(f(x0.at[i].add(h))) - float(f(x0.at[i].add(-h)))) / (2 * h) for i in range(4)])
-    print(f"\nd(Tsai-Wu)/d(angles): grad {g}, FD {fd}")
-    assert np.max(np.abs(g - fd)) < 1e-5 * np.max(np.abs(fd))
-    assert np.max(np.abs(g)) > 0
+    assert_gradient_matches_central_differences(worst, jnp.array([40.0, -35.0, 10.0, 60.0]), 1e-4,
+                                                "d(Tsai-Wu)/d(angles)")
 
 
 def test_recovery_needs_a_laminated_section_and_strengths():
@@ -278,13 +284,8 @@ def test_failure_output_of_a_solve_is_stored_located_and_differentiable(tmp_path
     def root_tsai_wu(angles):
         return beamjax.solve(scene.set("laminates.skin.angles", angles))["beams/b/failure/tsai_wu"][-1, 0]
 
-    x0 = jnp.array([10.0, -20.0, 30.0, 5.0])
-    g = np.asarray(jax.jit(jax.grad(root_tsai_wu))(x0))
-    f = jax.jit(root_tsai_wu)
-    h = 1e-3
-    fd = np.array([(float(f(x0.at[i].add(h))) - float(f(x0.at[i].add(-h)))) / (2 * h) for i in range(4)])
-    print(f"\nd(root Tsai-Wu)/d(angles) through the solve: grad {g}, FD {fd}")
-    assert np.max(np.abs(g - fd)) < 1e-5 * np.max(np.abs(fd))
+    assert_gradient_matches_central_differences(root_tsai_wu, jnp.array([10.0, -20.0, 30.0, 5.0]), 1e-3,
+                                                "d(root Tsai-Wu)/d(angles) through the solve")
 
 
 def test_failure_output_needs_strengths_and_a_loaded_state():
