@@ -37,7 +37,8 @@ import numpy as np
 
 from .element import element_strains
 from .laminate import Laminate, abd, ply_interfaces, qbar_shear, total_thickness
-from .sections import ThinWalledSection, flow_terms, wall_geometry, flow_wall_matrix, strain_map
+from .sections import (ThinWalledSection, flow_terms, flow_wall_matrix, strain_map, torsion_column,
+                       wall_geometry)
 
 __all__ = ["PlyRecovery", "FAILURE_CRITERIA", "recover", "failure_index", "strength_ratio",
            "section_failure", "element_strains_of", "RECOVERY_POINTS"]
@@ -95,34 +96,19 @@ def _membrane_state(section: ThinWalledSection, eps):
     """(W, P, 4) kept wall strains ``[ε_xx, γ_xs, κ_xx, κ_xs]`` and (W, P) ``γ_xn``."""
     start, end, L, t, xi, _ = _wall_frames(section)
     C = section.wall_matrices()
-    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]  # (W,)
-    ones = jnp.ones(xi.shape[:2], xi.dtype)
-    tt = jnp.broadcast_to(t[:, None, :], xi.shape)
-    if section.torsion == "flow":
-        col = jnp.stack([r_n[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
-        e5 = strain_map(xi, tt, col) @ eps  # (W,P,5); rows 0, 3, 4 are o = Ψ ε
-        o = e5[..., jnp.array([0, 3, 4])]
-        _, c, a66 = flow_wall_matrix(C)
-        flow = flow_terms(start, end, C, section.closed)
-        q = jnp.dot(flow["a"], eps) / flow["phi"] if section.closed else 0.0
-        mu = flow["M_inv"] @ (flow["G"] @ eps)
-        n_xs = q + a66 * (t @ mu)  # (W,) constant along each straight wall
-        g_xs = (n_xs[:, None] - jnp.einsum("wa,wpa->wp", c, o)) / a66[:, None]
-        kept = jnp.stack([o[..., 0], g_xs, o[..., 1], o[..., 2]], axis=-1)
-        return kept, jnp.zeros_like(g_xs)
-    if section.torsion == "paper":
-        r_t = jnp.einsum("wpa,wa->wp", xi, t)
-        col = jnp.stack([r_n[:, None] * ones, r_t, -ones], axis=-1)
-    else:  # warping: ψ of one closed cell, 0 for open walls (F14)
-        a66 = C[:, 1, 1]
-        if section.closed:
-            A_e = 0.5 * jnp.sum(start[:, 0] * end[:, 1] - start[:, 1] * end[:, 0])
-            k15 = 2.0 * A_e / (a66 * jnp.sum(L / a66))
-        else:
-            k15 = jnp.zeros_like(r_n)
-        col = jnp.stack([k15[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
-    e5 = strain_map(xi, tt, col) @ eps  # [ε_xx, γ_xs, γ_xn, κ_xx, κ_xs]
-    return e5[..., jnp.array([0, 1, 3, 4])], e5[..., 2]
+    col = torsion_column(start, end, C, xi, section.closed, section.torsion)
+    e5 = strain_map(xi, jnp.broadcast_to(t[:, None, :], xi.shape), col) @ eps  # (W,P,5)
+    if section.torsion != "flow":  # [ε_xx, γ_xs, γ_xn, κ_xx, κ_xs] = 𝒯 ε
+        return e5[..., jnp.array([0, 1, 3, 4])], e5[..., 2]
+    o = e5[..., jnp.array([0, 3, 4])]  # rows 0, 3, 4 are o = Ψ ε
+    _, c, a66 = flow_wall_matrix(C)
+    flow = flow_terms(start, end, C, section.closed)
+    q = jnp.dot(flow["a"], eps) / flow["phi"] if section.closed else 0.0
+    mu = flow["M_inv"] @ (flow["G"] @ eps)
+    n_xs = q + a66 * (t @ mu)  # (W,) constant along each straight wall
+    g_xs = (n_xs[:, None] - jnp.einsum("wa,wpa->wp", c, o)) / a66[:, None]
+    kept = jnp.stack([o[..., 0], g_xs, o[..., 1], o[..., 2]], axis=-1)
+    return kept, jnp.zeros_like(g_xs)
 
 
 def _full_wall_state(lam: Laminate, kept, hoop: str):

@@ -118,6 +118,7 @@ __all__ = [
     "strain_map",
     "flow_wall_matrix",
     "flow_terms",
+    "torsion_column",
     "wall_geometry",
     "TORSION_OPTIONS",
     "SOLID_TORSION_OPTIONS",
@@ -331,6 +332,26 @@ def _inertia_tensor(second_moment) -> jax.Array:
     )
 
 
+def torsion_column(start, end, C, xi, closed: bool, torsion: str) -> jax.Array:
+    """The ``κ1`` column ``(𝒯_15, 𝒯_25, 𝒯_45)`` of the strain map (F12) at points ``xi`` (W, P, 2)
+    of the walls of a contour whose pole is the origin, (W, P, 3): ``(r_n, r_t, -1)`` for
+    ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of a closed cell (0 for open walls) for
+    ``"warping"``; ``(r_n, 0, -2)`` for ``"flow"``, which keeps r_n in the γ_xs row (F14a)."""
+    L, t, _, _ = wall_geometry(start, end)
+    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]  # constant along a straight wall
+    ones = jnp.ones(xi.shape[:2], xi.dtype)
+    if torsion == "paper":
+        return jnp.stack([r_n[:, None] * ones, jnp.einsum("wpa,wa->wp", xi, t), -ones], axis=-1)
+    if torsion == "flow":
+        k15 = r_n
+    elif closed:
+        a66 = C[:, 1, 1]
+        k15 = 2.0 * _signed_area(start, end) / (a66 * jnp.sum(L / a66))
+    else:
+        k15 = jnp.zeros_like(r_n)
+    return jnp.stack([k15[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
+
+
 def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
     """𝔻 (9,9) of a thin-walled contour whose pole is the origin; C (W,5,5) per wall.
 
@@ -338,31 +359,14 @@ def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
     """
     L, t, _, _ = wall_geometry(start, end)
     xi, wts = _gauss_points(start, t, L)  # (W,3,2), (W,3)
-    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]  # constant along a straight wall
-    r_t = jnp.sum(xi * t[:, None, :], axis=-1)  # (W,3)
-    a66 = C[:, 1, 1]
-    A_e = _signed_area(start, end) if closed else jnp.zeros_like(L[0])
-    phi = jnp.sum(L / a66)
-    ones = jnp.ones_like(r_t)
-    if torsion == "paper":
-        col = jnp.stack([r_n[:, None] * ones, r_t, -ones], axis=-1)
-    else:
-        # (F14) psi for a closed cell, 0 for open walls; flow keeps r_n in the gamma_xs row (F14a).
-        if torsion == "flow":
-            k15 = r_n
-        else:
-            k15 = 2.0 * A_e / (a66 * phi) if closed else jnp.zeros_like(r_n)
-        col = jnp.stack([k15[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
-    F = _strain_fields(xi, t[:, None, :], col)  # (W,3,14)
     if torsion != "flow":
+        F = _strain_fields(xi, t[:, None, :], torsion_column(start, end, C, xi, closed, torsion))  # (W,3,14)
         T = jnp.einsum("wgk,kij->wgij", F, _T_BASIS)  # (W,3,5,9)
         D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, T, C, T)
         return 0.5 * (D + D.T)
 
-    c_hat = flow_wall_matrix(C)[0]
-    Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
-    D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, Psi, c_hat, Psi)
     flow = flow_terms(start, end, C, closed)
+    D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, flow["Psi"], flow_wall_matrix(C)[0], flow["Psi"])
     D = D + flow["G"].T @ flow["M_inv"] @ flow["G"]
     if closed:
         D = D + jnp.outer(flow["a"], flow["a"]) / flow["phi"]
@@ -373,13 +377,11 @@ def flow_terms(start, end, C, closed: bool) -> dict:
     """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
     origin: ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors for an open contour),
     ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear flow of wall w is
-    ``N_xs = q + Ā66_w t_w · μ``."""
+    ``N_xs = q + Ā66_w t_w · μ``; and ``Psi`` (W, 3, 3, 9), the map to ``o`` at the walls' Gauss
+    points."""
     L, t, _, _ = wall_geometry(start, end)
     xi, wts = _gauss_points(start, t, L)
-    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]
-    ones = jnp.ones_like(wts)
-    col = jnp.stack([r_n[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
-    F = _strain_fields(xi, t[:, None, :], col)  # (W,3,14)
+    F = _strain_fields(xi, t[:, None, :], torsion_column(start, end, C, xi, closed, "flow"))  # (W,3,14)
     _, c, a66 = flow_wall_matrix(C)
     Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
     T1 = jnp.einsum("wgk,kj->wgj", F, _T1_BASIS)  # (W,3,9) γ_xs row: [0,0,0,t2,t3,r_n,0,0,0]
@@ -394,7 +396,7 @@ def flow_terms(start, end, C, closed: bool) -> dict:
              + 2.0 * _signed_area(start, end) * _E_KAPPA1)
     else:
         a = jnp.zeros(9, C.dtype)
-    return {"a": a, "phi": phi, "G": G, "M_inv": M_inv}
+    return {"a": a, "phi": phi, "G": G, "M_inv": M_inv, "Psi": Psi}
 
 
 # The kernels below are jitted in two independent pieces so that eager calls run compiled programs

@@ -17,7 +17,8 @@ from .._config import solver_jit
 from ..api import solve
 from ..scene import Scene
 
-__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "objective_function", "converged"]
+__all__ = ["set_many", "value_and_grad", "forward_value_and_grad", "objective_function", "converged",
+           "scalar_objective", "gradient_transform"]
 
 
 def set_many(scene: Scene, values: Mapping[str, jax.Array]) -> Scene:
@@ -47,35 +48,46 @@ def objective_function(scene: Scene, objective: Callable, to_scene: Callable = l
         to_scene: map from the variables ``x`` to ``{path: value}`` of scene inputs.
     """
     def f(x):
-        out = jnp.asarray(objective(solve(set_many(scene, to_scene(x)))))
-        if out.shape != ():
-            raise ValueError(f"objective: must return a scalar, got an array of shape {out.shape}")
-        return out
+        return scalar_objective(objective, solve(set_many(scene, to_scene(x))))
 
     return f
 
 
-def forward_value_and_grad(f: Callable) -> Callable:
-    """``x -> (f(x), ∇f(x))`` by forward mode: one ``jvp`` per scalar design variable (vmapped
-    over the basis), for pytrees ``x``. Cheaper than reverse mode for a few variables (no adjoint
-    sweep, no checkpointed recomputation; a smaller program to compile)."""
+def scalar_objective(objective: Callable, results) -> jax.Array:
+    """``objective(results)`` as a JAX scalar; a clear error for any other shape."""
+    out = jnp.asarray(objective(results))
+    if out.shape != ():
+        raise ValueError(f"objective: must return a scalar, got an array of shape {out.shape}")
+    return out
+
+
+def forward_value_and_grad(f: Callable, has_aux: bool = False) -> Callable:
+    """``(x, *args) -> (f(x, *args), ∇_x f)`` by forward mode: one ``jvp`` per scalar design
+    variable (vmapped over the basis), for pytrees ``x``; with ``has_aux``, f returns
+    ``(value, aux)`` and the result is ``((value, aux), ∇_x value)`` (as ``jax.value_and_grad``).
+    Cheaper than reverse mode for a few variables (no adjoint sweep, no checkpointed
+    recomputation; a smaller program to compile)."""
     from jax.flatten_util import ravel_pytree
 
-    def vg(x):
+    def vg(x, *args):
         flat, unravel = ravel_pytree(x)
         basis = jnp.eye(flat.size, dtype=flat.dtype)
-        values, tangents = jax.vmap(lambda t: jax.jvp(lambda y: f(unravel(y)), (flat,), (t,)))(basis)
-        return values[0], unravel(tangents)
+        out, tangents = jax.vmap(lambda t: jax.jvp(lambda y: f(unravel(y), *args), (flat,), (t,)))(basis)
+        first = jax.tree_util.tree_map(lambda a: a[0], out)
+        return first, unravel(tangents[0] if has_aux else tangents)
 
     return vg
 
 
-def gradient_transform(f: Callable, mode: str) -> Callable:
-    """``x -> (f(x), ∇f(x))`` by ``mode`` = "reverse" (``jax.value_and_grad``) or "forward"."""
+def gradient_transform(f: Callable, mode: str, has_aux: bool = False) -> Callable:
+    """``(x, *args) -> (f(x, *args), ∇_x f)`` by ``mode`` = "reverse" (``jax.value_and_grad``) or
+    "forward" (:func:`forward_value_and_grad`); ``has_aux`` as in ``jax.value_and_grad``."""
     if mode not in ("reverse", "forward"):
         raise ValueError(f"mode = {mode!r}: choose 'reverse' (any number of variables) or 'forward' "
                          f"(few variables)")
-    return jax.value_and_grad(f) if mode == "reverse" else forward_value_and_grad(f)
+    if mode == "reverse":
+        return jax.value_and_grad(f, has_aux=has_aux)
+    return forward_value_and_grad(f, has_aux=has_aux)
 
 
 def value_and_grad(scene: Scene, objective: Callable, paths, mode: str = "reverse") -> Callable:

@@ -71,7 +71,7 @@ from jax.flatten_util import ravel_pytree
 from .._config import solver_jit
 from ..api import solve
 from ..scene import Scene
-from .gradients import converged as all_converged, set_many
+from .gradients import converged as all_converged, gradient_transform, scalar_objective, set_many
 
 __all__ = ["optimize", "Variable", "Constraint", "OptimizeResult", "OptimizeRun", "PLY_ANGLE_PERIOD"]
 
@@ -332,7 +332,7 @@ def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool
     """The step of one start: merit value and gradient at z, a direction, the projected line search.
 
     ``fz(z, p)`` is the merit (the objective, or the augmented Lagrangian with parameters p);
-    ``vgz(z, p) -> (F, ∇F, (f, g))`` adds the objective and constraints at z. Returns
+    ``vgz(z, p) -> ((F, (f, g)), ∇F)`` adds the objective and constraints at z. Returns
     ``step(state, p) -> (state', info)`` with info: F, ‖P∇F‖∞, f and g at z, the line-search outcome
     (0: quasi-Newton direction accepted, 1: steepest descent accepted, 2: no decrease found) and the
     number of trials.
@@ -340,7 +340,7 @@ def _make_step(fz: Callable, vgz: Callable, space: _Space, opt, extra_args: bool
     lower, upper = jnp.asarray(space.lower), jnp.asarray(space.upper)
 
     def step(st: _State, p):
-        f, g, aux = vgz(st.z, p)
+        (f, aux), g = vgz(st.z, p)
         # memory update with the step that led here (wrapping does not change s: it is carried)
         y = g - st.g_prev
         sy = jnp.dot(st.s_prev, y)
@@ -487,9 +487,7 @@ def _evaluator(scene: Scene, objective: Callable, constraints, scenes, to_scene:
         own = set_many(scene, values)
         results = solve(own, throw=False)
         ok = all_converged(results)
-        f = jnp.asarray(objective(results))
-        if f.shape != ():
-            raise ValueError(f"objective: must return a scalar, got an array of shape {f.shape}")
+        f = scalar_objective(objective, results)
         gs = []
         for c, csc in zip(constraints, scenes):
             if csc is None:
@@ -512,25 +510,6 @@ def _merit(f, g, lam, mu, f_scale, g_scale):
         return f
     c = g / g_scale
     return f / f_scale + jnp.sum((jnp.maximum(0.0, lam + mu * c) ** 2 - lam**2) / (2.0 * mu), axis=-1)
-
-
-def _value_grad_aux(fn: Callable, mode: str) -> Callable:
-    """``(z, p) -> (F, ∇_z F, aux)`` of ``fn(z, p) -> (F, aux)``, by reverse or forward mode."""
-    if mode not in ("reverse", "forward"):
-        raise ValueError(f"mode = {mode!r}: choose 'reverse' (any number of variables) or 'forward' "
-                         f"(few variables)")
-    if mode == "reverse":
-        def vg(z, p):
-            (F, aux), grad = jax.value_and_grad(fn, has_aux=True)(z, p)
-            return F, grad, aux
-        return vg
-
-    def vg(z, p):
-        basis = jnp.eye(z.size, dtype=z.dtype)
-        (F, aux), (dF, _) = jax.vmap(lambda t: jax.jvp(lambda y: fn(y, p), (z,), (t,)))(basis)
-        return F[0], dF, jax.tree_util.tree_map(lambda a: a[0], aux)
-
-    return vg
 
 
 def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
@@ -623,7 +602,7 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
     K, n = Z0.shape
     to_scene = (lambda x: x) if design is None else design
     evaluate_parts = _evaluator(scene, objective, constraints, scenes, to_scene)
-    sizes = [int(np.prod(g.shape)) for g in jax.eval_shape(evaluate_parts, x0)[1]]
+    sizes = [int(np.prod(g.shape)) for g in jax.eval_shape(evaluate_parts, x0)[1]] if constraints else []
     m = sum(sizes)
 
     def merit_z(z, p):
@@ -634,8 +613,9 @@ def optimize(scene: Scene, objective: Callable, variables: Mapping[str, object],
 
     opt = optimizer
     extra_args = isinstance(opt, optax.GradientTransformationExtraArgs)
-    step = _make_step(lambda z, p: merit_z(z, p)[0], _value_grad_aux(merit_z, mode), space, opt, extra_args,
-                      initial_step, int(max_backtracks))
+    merit_and_grad = gradient_transform(merit_z, mode, has_aux=True)
+    step = _make_step(lambda z, p: merit_z(z, p)[0], merit_and_grad, space, opt, extra_args, initial_step,
+                      int(max_backtracks))
     # one compiled program for everything: iterations, the first evaluation and the probes (an
     # inactive start evaluates its merit, objective and constraints without a line search)
     batched_step = solver_jit(jax.vmap(step), jax.jit)

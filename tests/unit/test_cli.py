@@ -312,6 +312,16 @@ def test_optimize_command_with_a_constraint_stops_on_it(tmp_path, capsys):
     assert float(load_scene(out).get("sections.s.classical.EI2")) == pytest.approx(EI, rel=1e-5)
 
 
+def test_optimize_command_rejects_bad_options_before_compiling(tmp_path, capsys):
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY)
+    for extra, words in ((["--starts", "0"], "--starts 0: need an integer >= 1"),
+                         (["--constraint", "beams/b/x[0] < 1"], "--constraint")):
+        code = cli.main(["optimize", str(scene), "--objective", "minimize beams/b/x[-1,-1,2]",
+                         "--vary", "sections.s.classical.EI2=1e4:5e4", *extra])
+        assert code == 2 and words in capsys.readouterr().err
+
+
 def test_parse_constraint_reads_both_sides_and_modal_datasets():
     from beamjax.scene import SceneError
 

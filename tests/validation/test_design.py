@@ -325,6 +325,14 @@ def test_optimizer_rejects_bad_settings():
             optimize(scene, tip_deflection, {"laminates.skin.angles": (-90, 90)}, **kwargs)
     with pytest.raises(ValueError, match="variables"):
         optimize(scene, tip_deflection, {"laminates.skin.angles": (-90,)})
+    from beamjax.design import Constraint
+
+    for bad, match in ((Constraint(tip_deflection), r"constraints\[0\]: give exactly one of upper and lower"),
+                       (Constraint(tip_deflection, upper=1.0, lower=0.0), "exactly one of upper and lower"),
+                       (Constraint(tip_deflection, upper=1.0, scale=0.0), r"constraints\[0\]: scale"),
+                       (lambda r: 0.0, r"constraints\[0\]: expected a beamjax.design.Constraint")):
+        with pytest.raises(ValueError, match=match):
+            optimize(scene, tip_deflection, {"laminates.skin.angles": (-90, 90)}, constraints=[bad])
 
 
 def test_frequency_constraint_through_a_modal_solve_of_the_same_design():
