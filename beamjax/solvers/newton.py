@@ -48,6 +48,30 @@ FLOOR_MARGIN = 2.0
 NEWTON_METHODS = ("full", "modified")
 
 
+@jax.custom_batching.custom_vmap
+def _anywhere(flag):
+    """``flag`` (a bool scalar) itself; under ``vmap`` its *unbatched* OR over the batch.
+
+    A ``lax.cond`` on a batched predicate becomes a ``select`` that evaluates both branches for
+    every design; on ``_anywhere(flag)`` it stays a conditional, so the expensive branch runs
+    (for the whole batch at once) only in passes where some design needs it."""
+    return flag
+
+
+@_anywhere.def_vmap
+def _anywhere_vmap(axis_size, in_batched, flag):
+    return (jnp.any(flag) if in_batched[0] else flag), False
+
+
+def _where(pred, fn: Callable, default):
+    """``fn()`` where ``pred`` holds, else ``default`` (pytrees of one structure). Unbatched a
+    ``lax.cond``; under ``vmap`` ``fn`` runs for the whole batch when ``pred`` holds for any
+    design (`_anywhere`) and each design takes its own result."""
+    return jax.lax.cond(_anywhere(pred),
+                        lambda: jax.tree_util.tree_map(lambda a, b: jnp.where(pred, a, b), fn(), default),
+                        lambda: default)
+
+
 class NewtonResult(SolverResult):
     """Outcome of one Newton solve.
 
@@ -265,10 +289,10 @@ def newton_solve(
             return -_linalg.band_solve(F, r_b.reshape(-1)).reshape(q_t.shape)
 
         if modified:  # from the kept factors
-            dq_new = jax.lax.cond(need_dir & ~want, lambda: direction(s.factors), lambda: s.dq)
+            dq_new = _where(need_dir & ~want, lambda: direction(s.factors), s.dq)
         else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
             # the factors are not carried (a copy of them per pass costs more than it is worth)
-            dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s.dq)
+            dq_new = _where(need_dir, lambda: direction(_linalg.band_factor(band)), s.dq)
         return NewtonState(
             q=q_b,
             r=r_b,
@@ -302,10 +326,14 @@ def newton_solve(
     def body(s: NewtonState) -> NewtonState:
         if not modified:
             return trial(s)
-        # the matrix is evaluated inside a lax.cond (it runs rarely): a second loop would compile
-        # the residual twice
-        want = s.want
-        F, dq = jax.lax.cond(want, factor, lambda s: (s.factors, s.dq), s)
+        # the matrix is evaluated inside a conditional (it runs rarely): a second loop would
+        # compile the residual twice. Under vmap the factorization runs for the whole batch when
+        # any design asks for it, and then every design whose next direction is not yet taken
+        # (no line search under way) takes the fresh factors too: the designs stay in step,
+        # refactoring in the same passes instead of one after another
+        fresh_ok = s.want | ((s.halvings == 0) & ~s.first & (s.code < 0))
+        want = fresh_ok & _anywhere(s.want)
+        F, dq = _where(want, lambda: factor(s), (s.factors, s.dq))
         slope = jnp.abs(jnp.vdot(dq, s.r * s.scale[:, None]))
         return trial(dataclasses.replace(
             s, factors=F, dq=dq, slope=jnp.where(want, slope, s.slope), factored=s.factored | want,

@@ -107,6 +107,47 @@ def test_modified_refactors_when_kept_factors_are_bad():
     assert bool(res2.converged) and int(res2.factorizations) >= 1
 
 
+def test_batched_modified_newton_factors_in_lockstep_only_when_asked():
+    """Under vmap the factorization stays a conditional (it runs in the passes where some design
+    asks for it, not in every pass as a select of both branches would) and the designs refactor
+    together: a design that needed none alone takes the fresh factors when another design asks.
+    Each design converges to the root of its own problem, equal to its single solve."""
+    problems = [_problem(load=load) for load in (1.0, 1.01, 1.02)]
+    first = _solve(problems[0][0], jnp.zeros((N_BLOCKS, B)), method="modified")
+    bad = linalg.band_factor(-problems[0][0](first.q, True)[1])
+    loads = jnp.asarray([1.0, 1.01, 1.02])
+
+    def fn(q, matrix, load):  # the three problems as one function of the load
+        r, band, ref, scale = problems[0][0](q, matrix)
+        return r - (load - 1.0) * problems[0][2], band, ref * load, scale
+
+    def one(load, factors):
+        return newton_solve(lambda q, m: fn(q, m, load), first.q, bandwidth=W, tolerance=1e-12,
+                            max_iterations=30, line_search=0, method="modified", refactor_after=10,
+                            factors=factors, factored=True)
+
+    good = first.factors
+    factors = jax.tree_util.tree_map(lambda g, b_: jnp.stack([g, g, b_]), good, bad)
+    batched = jax.jit(jax.vmap(one))
+    jaxpr = str(jax.make_jaxpr(jax.vmap(one))(loads, factors))
+    assert jaxpr.count("cond[") >= 2  # the factorization and the kept-factor direction
+    out = batched(loads, factors)
+    singles = [jax.jit(one)(loads[k], jax.tree_util.tree_map(lambda a: a[k], factors)) for k in range(3)]
+    for k, single in enumerate(singles):
+        assert bool(out.converged[k]) and bool(single.converged)
+        r = fn(out.q[k], False, loads[k])[0]
+        assert float(jnp.linalg.norm(r) / (loads[k] * jnp.linalg.norm(problems[0][2]))) <= 1e-12
+        np.testing.assert_allclose(out.q[k], single.q, rtol=0, atol=1e-11 * float(jnp.abs(single.q).max()))
+    # alone: the root needs no factorization, the good factors none, the bad ones one
+    # alone: at the root no factorization, the good factors none, the bad ones are rejected and
+    # the solve goes on as full Newton
+    assert [int(s.factorizations) for s in singles] == [0, 0, 3]
+    # together: the first and third as alone; the second, still iterating when the third asks,
+    # refactors with it, and converges in fewer iterations than with its kept factors
+    assert int(out.factorizations[0]) == 0 and int(out.factorizations[2]) == 3
+    assert int(out.factorizations[1]) >= 1 and int(out.iterations[1]) < int(singles[1].iterations)
+
+
 @pytest.mark.parametrize("method", ["full", "modified"])
 def test_a_proven_round_off_floor_is_handed_on(method):
     """A residual with a floor above the tolerance: the first solve proves the floor (a stall at
