@@ -303,46 +303,40 @@ def _lapack_unless_batched(pure):
 def _block_lu_pure(D):
     """``D[perm] = L U`` of one (b, b) block: (packed lu (b, b), perm (b,) int32).
 
-    Rows are not swapped while eliminating: step j takes as pivot the first row of largest
-    ``|entry|`` in column j among the rows not yet pivotal, eliminates column j from the other
-    such rows (keeping their multipliers in column j), and the packed factors are the rows in
-    pivot order at the end (LAPACK's layout, and its choice except between exactly equal
-    candidates, where LAPACK takes the first in its swapped row order)."""
+    LAPACK getf2's algorithm in jax.numpy: at step j the first row of largest ``|entry|`` in
+    column j among rows j.. is swapped into row j, and only the trailing block (rows and columns
+    > j) is updated, so the same pivots and packed factors result (to round-off) in about a
+    third of the arithmetic of an unswapped elimination on the whole block."""
     b = D.shape[-1]
-    rows = jnp.arange(b)
-    A, used, order = D, jnp.zeros(b, bool), []
+    A, perm = D, jnp.arange(b, dtype=jnp.int32)
     for j in range(b):
-        col = A[:, j]
-        p = jnp.argmax(jnp.where(used, -1.0, jnp.abs(col)))
-        is_p = rows == p
-        prow = jnp.sum(jnp.where(is_p[:, None], A, 0), axis=0)
-        used = used | is_p
+        p = j + jnp.argmax(jnp.abs(A[j:, j])).astype(jnp.int32)
+        row_j, row_p = A[j], A[p]
+        A = A.at[j].set(row_p).at[p].set(row_j)
+        perm_j, perm_p = perm[j], perm[p]
+        perm = perm.at[j].set(perm_p).at[p].set(perm_j)
         if j < b - 1:
-            l = jnp.where(used, 0.0, col / prow[j])
-            A = A - jnp.where((rows > j)[None, :], l[:, None] * prow[None, :], 0)
-            A = jnp.where((~used)[:, None] & (rows == j)[None, :], l[:, None], A)
-        order.append(p)
-    perm = jnp.stack(order).astype(jnp.int32)
-    return A[perm], perm
+            l = A[j + 1:, j] / A[j, j]
+            A = A.at[j + 1:, j].set(l).at[j + 1:, j + 1:].add(-l[:, None] * A[j, j + 1:][None, :])
+    return A, perm
 
 
 def _lower_solve(lu, y):
-    """``L^{-1} y`` with the unit lower factor in ``lu``; y (b, m)."""
-    L = jnp.tril(lu, -1)
-    x = y
-    for i in range(lu.shape[-1]):
-        x = x.at[i].add(-jnp.sum(L[i][:, None] * x, axis=0))  # L[i, i] = 0: solved rows only
-    return x
+    """``L^{-1} y`` with the unit lower factor in ``lu``; y (b, m): row i from the rows before it."""
+    x = [y[0]]
+    for i in range(1, lu.shape[-1]):
+        x.append(y[i] - lu[i, :i] @ jnp.stack(x))
+    return jnp.stack(x)
 
 
 def _upper_solve(lu, y):
-    """``U^{-1} y`` with the upper factor in ``lu``; y (b, m)."""
-    d = jnp.diagonal(lu)
-    N = jnp.triu(lu) - jnp.diag(d)
-    x = y
-    for i in range(lu.shape[-1] - 1, -1, -1):
-        x = x.at[i].set((x[i] - jnp.sum(N[i][:, None] * x, axis=0)) / d[i])  # solved rows only
-    return x
+    """``U^{-1} y`` with the upper factor in ``lu``; y (b, m): row i from the rows after it."""
+    b = lu.shape[-1]
+    x = [None] * b
+    x[b - 1] = y[b - 1] / lu[b - 1, b - 1]
+    for i in range(b - 2, -1, -1):
+        x[i] = (y[i] - lu[i, i + 1:] @ jnp.stack(x[i + 1:])) / lu[i, i]
+    return jnp.stack(x)
 
 
 def _lu_solve_pure(lu, perm, y):
