@@ -62,6 +62,9 @@ _STEP_FAILED = int(code(RESULTS.step_failed))
 
 ITERATION_MATRICES = ("full", "paper")
 CHECKPOINT_ABOVE = 200  # stored steps beyond which dynamic_trajectory checkpoints its scan
+# newton = "modified": at most this many steps start from a fresh factorization after kept
+# factors failed, before the kept factors are tried again
+MAX_FRESH_STEPS = 16
 
 
 def _leaf(x) -> jax.Array:
@@ -89,8 +92,10 @@ class DynamicSettings(eqx.Module):
             iteration matrix across iterations and time steps and factors it anew only when
             an iteration with it fails to lower the residual, lowers it by less than 4x, or
             ``refactor_after`` iterations of one step have not converged (unless the contraction
-            just observed predicts convergence at the next iteration); "full" evaluates and
-            factors it at every iteration.
+            just observed predicts convergence at the next iteration); after a step in which the
+            kept factors did not do, the next steps factor at their predictor instead of trying
+            them (1 step, then 2, 4, ... up to ``MAX_FRESH_STEPS`` while they keep failing: fast
+            rotations of stiff members); "full" evaluates and factors it at every iteration.
             Both converge to the same tolerance.
         refactor_after: see ``newton``.
 
@@ -270,9 +275,10 @@ def _advance(model, st, h_nominal, coefs, k, settings, active, memory, cuts=True
     a cond.
     ``memory`` (`_memory`): what one step hands to the next — the round-off floor of the residual
     proven so far (`newton_solve`: later steps stop at it instead of proving it again) and, for
-    ``newton = "modified"``, ``(factors, factored, h)`` of the last factored iteration matrix and
-    the step size it was built for. Factors are reused only for a step of the same size (β' ∝
-    1/h² would make them wrong), and dropped after a failed solve.
+    ``newton = "modified"``, ``(factors, factored, h, skip, span)``: the last factored iteration
+    matrix, the step size it was built for, the steps still to start from a fresh factorization
+    and the length of that span (`DynamicSettings`). Factors are reused only for a step of the
+    same size (β' ∝ 1/h² would make them wrong), and dropped after a failed solve.
     Returns (state, iterations, factorizations, residual, code, ok, memory): ``code`` the status
     code of the step (the worst of its converged sub-steps; on failure that of the last try;
     `RESULTS.step_failed` when not ``active``). ``cuts`` (static) False (`dynamic_trajectory` with
@@ -288,11 +294,17 @@ def _advance(model, st, h_nominal, coefs, k, settings, active, memory, cuts=True
         if reuse is None:
             new, r = _step(model, s, h, coefs, k, settings, floor=floor)
             return new, r, (r.floor, None)
-        F, factored, h_f = reuse
-        same = jnp.abs(h - h_f) <= 1e-6 * h
-        new, r = _step(model, s, h, coefs, k, settings, (F, factored & same), floor)
+        F, factored, h_f, skip, span = reuse
+        tried = factored & (jnp.abs(h - h_f) <= 1e-6 * h) & (skip == 0)
+        new, r = _step(model, s, h, coefs, k, settings, (F, tried), floor)
         good = code(r.status) <= ROUNDOFF
-        return new, r, (r.floor, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f)))
+        # kept factors that did not do: the next `span` steps start from a factorization at their
+        # predictor (span doubles while kept factors keep failing, and is 1 again once they do)
+        failed = tried & r.fell_back
+        span = jnp.where(failed, jnp.minimum(2 * span, MAX_FRESH_STEPS), jnp.where(tried, 1, span))
+        skip = jnp.where(failed, span, jnp.maximum(skip - 1, 0))
+        return new, r, (r.floor, (r.factors, r.factored & good, jnp.where(r.factorizations > 0, h, h_f),
+                                  skip, span))
 
     def cond(c):
         s, h_try, n_cuts, its, nf, res, worst, last, ok, memory = c
@@ -336,7 +348,7 @@ def _memory(model, settings, dtype):
     if settings.newton != "modified":
         return floor, None
     return floor, (_linalg.empty_factors(model.n_blocks, model.w, 6, dtype), jnp.zeros((), bool),
-                   jnp.zeros((), dtype))
+                   jnp.zeros((), dtype), jnp.int32(0), jnp.int32(1))
 
 
 def _energies(model, t, z, v):

@@ -87,6 +87,8 @@ class NewtonResult(SolverResult):
         factored: () bool, ``factors`` hold a factorization (always False for ``"full"``).
         floor: the round-off floor of the measured residual ‖r · scale‖ (absolute): the one this
             solve proved (a stall at round-off), else the ``floor`` it was given.
+        fell_back: () bool, ``method="modified"``: factors given or kept did not do (rejected,
+            slow or too many iterations) and the solve went on as full Newton.
     """
 
     q: jax.Array
@@ -98,6 +100,7 @@ class NewtonResult(SolverResult):
     factors: _linalg.BandFactors
     factored: jax.Array
     floor: jax.Array
+    fell_back: jax.Array
 
 
 class NewtonState(eqx.Module):
@@ -367,7 +370,7 @@ def newton_solve(
     s = jax.lax.while_loop(lambda s: s.code < 0, body, init)
     return NewtonResult(q=s.q, status=from_code(s.code), iterations=s.iterations,
                         factorizations=s.factorizations, residual=s.residual, history=s.history,
-                        factors=s.factors, factored=s.factored, floor=s.floor)
+                        factors=s.factors, factored=s.factored, floor=s.floor, fell_back=s.hard)
 
 
 # ----------------------------------------------------------------------------------------------
