@@ -355,6 +355,25 @@ def _distributed() -> None:
                                    process_id=int(os.environ["BEAMJAX_PROCESS_ID"]))
 
 
+def _cpu_devices(n) -> None:
+    """Split the host CPU into ``n`` XLA devices (default: one per core this process may use), so
+    that a sweep's batch is sharded over all cores: XLA:CPU runs one batched program on about one
+    thread. Only possible before JAX starts its backend, and left to the user when XLA_FLAGS sets
+    a device count; by default one device per process in a multi-process sweep (BEAMJAX_COORDINATOR:
+    one process per core is the layout chosen); accelerators are not affected."""
+    from jax._src import xla_bridge
+
+    if n is not None and n < 1:
+        raise SceneError(f"--devices = {n}: need an integer >= 1")
+    flags = os.environ.get("XLA_FLAGS", "")
+    if ("xla_force_host_platform_device_count" in flags or xla_bridge.backends_are_initialized()
+            or (n is None and os.environ.get("BEAMJAX_COORDINATOR"))):
+        return
+    if n is None:
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 def _sweep(args) -> int:
     import jax
 
@@ -362,6 +381,7 @@ def _sweep(args) -> int:
     from .design import grid, sweep
     from .io.hdf5 import write_sweep
 
+    _cpu_devices(args.devices)
     _distributed()
     scene = load_scene(args.scene)
     if not args.set:
@@ -514,6 +534,9 @@ def _parser() -> argparse.ArgumentParser:
                     "for an outer product")
     sw.add_argument("-o", "--output", default=None, help="HDF5 file of the sweep")
     sw.add_argument("--batch-size", type=int, default=None, help="designs per compiled batch")
+    sw.add_argument("--devices", type=int, default=None,
+                    help="CPU devices to shard the batch over (default: one per core this process "
+                         "may use; ignored when XLA_FLAGS sets a device count or JAX has started)")
     sw.set_defaults(fn=_sweep)
     op = sub.add_parser("optimize", help="minimise an objective of the results over design inputs")
     op.add_argument("scene", help="scene TOML file")

@@ -345,3 +345,25 @@ def test_parse_objective_rejects_bad_text():
             cli.parse_objective(bad)
     obj = cli.parse_objective("maximize abs(beams/b/x[-1,-1,2])")
     assert float(obj({"beams/b/x": np.array([[[0.0, 0.0, -3.0]]])})) == -3.0
+
+
+def test_sweep_shards_over_one_cpu_device_per_core(tmp_path):
+    """``beamjax sweep`` in a fresh process splits the host CPU into one XLA device per core it
+    may use (XLA:CPU runs one batched program on about one thread), or into ``--devices``."""
+    import os
+    import subprocess
+    import sys
+
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY)
+    env = dict(os.environ, BEAMJAX_CACHE_DIR="off")
+    env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
+                                if not f.startswith("--xla_force_host_platform_device_count"))
+    cores = len(os.sched_getaffinity(0))
+    for extra, n in (([], cores), (["--devices", "3"], 3)):
+        cmd = [sys.executable, "-m", "beamjax.cli", "sweep", str(scene), "--set", "loads.0.value=[" +
+               ",".join(f"[0,0,{p}]" for p in (5, 10)) + "]", *extra]
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        assert f"swept 2 designs (loads.0.value) on {n} device(s)" in out.stdout, out.stdout
+    assert cli.main(["sweep", str(scene), "--set", "loads.0.value=[[0,0,5]]", "--devices", "0"]) == 2
