@@ -1,11 +1,11 @@
-"""Cost of flexible multibody dynamics against the number of elements (issue 4: dynamics benchmark).
+"""Cost of flexible multibody dynamics against the number of elements.
 
 Question: what does a generalized-α time step of the paper's composite bi-pendulum cost, does it
 grow linearly with the number of elements N, what does compilation cost, how many Newton
 iterations and factorizations does a step take, and what changes with the paper's simplified
 iteration matrix and with full instead of modified Newton?
 
-Problem (FORMULATION §9, our defaults for its open choices): two 10 m links of the thin-walled
+Problem (docs/formulation.md §9, our defaults for its open choices): two 10 m links of the thin-walled
 square box b = h = 1, e = 0.1, lay-up [45, −45, −45, 45] (plies of 0.025) in material candidate A,
 along +X at rest; a ground hinge at the start of link 1 and a hinge between the links, both about
 Y; gravity −Z; N elements per link; dt = 1e-3 s, ρ∞ = 0.9, default tolerances.
@@ -50,7 +50,7 @@ VARIANTS = [(kind, newton) for newton in NEWTONS for kind in MATRICES]
 
 
 def bi_pendulum(n_elements):
-    """The composite bi-pendulum of FORMULATION §9 with ``n_elements`` per link."""
+    """The composite bi-pendulum of docs/formulation.md §9 with ``n_elements`` per link."""
     candidate_a = Lamina(E1=53.78e9, E2=17.93e9, G12=8.96e9, nu12=0.25, density=1968.9,
                          G13=8.96e9, G23=3.45e9)
     section = box(1.0, 1.0, laminate=Laminate.from_angles(candidate_a, [45.0, -45.0, -45.0, 45.0], 0.025))

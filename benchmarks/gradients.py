@@ -1,4 +1,4 @@
-"""Cost of gradients through the solvers (issue 5: gradients benchmark).
+"""Cost of gradients through the solvers.
 
 Question: what does one reverse-mode gradient with respect to every ply angle cost, relative to one
 forward solve, for statics and for a transient of the composite bi-pendulum; how does the reverse

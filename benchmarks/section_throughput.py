@@ -1,6 +1,6 @@
 """Question: how many section stiffnesses 𝔻 (and their ply-angle derivatives) per second?
 
-Workload: a single-cell box (b = h = 1, FORMULATION.md §9 set B E-glass/epoxy, 4 walls x 4 plies of
+Workload: a single-cell box (b = h = 1, docs/formulation.md §9 set B E-glass/epoxy, 4 walls x 4 plies of
 0.025, default options: ``torsion="flow"``, (F14e)), one layup = the 16 ply angles. For batches of
 1, 100 and 10,000 random layups (``jax.vmap`` over the batch, ``jax.jit``) it times
 

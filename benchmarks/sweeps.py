@@ -1,4 +1,4 @@
-"""Throughput of batched sweeps (issue 5: sweeps benchmark).
+"""Throughput of batched sweeps.
 
 Question: how many designs per second does ``beamjax.sweep`` (jax.vmap, the batch sharded over the
 devices) evaluate as the batch grows, for a static composite cantilever and a short transient, on

@@ -97,9 +97,19 @@ def test_every_label_and_section_cited_in_the_code_is_in_the_formulation():
     assert not missing, f"sections cited in beamjax/ missing from docs/formulation.md: {missing}"
 
 
+def _repository_files():
+    """Every text file of the repository that is ours (this file names the forbidden patterns)."""
+    files = _doc_files()
+    for folder in ("benchmarks", "notebooks", "tests", ".ci"):
+        files += [p for p in sorted((ROOT / folder).rglob("*"))
+                  if p.is_file() and p.suffix in TEXT_SUFFIXES | {".ipynb"} and "__pycache__" not in p.parts
+                  and p != Path(__file__).resolve()]
+    return files + [ROOT / "pyproject.toml"]
+
+
 def test_no_reference_points_outside_the_repository():
     found = []
-    for path in _doc_files():
+    for path in _repository_files():
         try:
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError:

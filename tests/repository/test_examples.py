@@ -25,7 +25,7 @@ def test_there_are_examples():
 
 def shortened(path) -> dict:
     """A dynamic example with t_end = SHORT_T_END and the paper's iteration matrix (it compiles
-    about a third faster; the converged steps are the same, FORMULATION §7)."""
+    about a third faster; the converged steps are the same, docs/formulation.md §7)."""
     d = tomllib.loads(path.read_text())
     d["analysis"]["t_end"] = SHORT_T_END
     d["analysis"]["iteration_matrix"] = "paper"

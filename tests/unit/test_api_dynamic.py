@@ -51,7 +51,7 @@ def two_link_dict():
                    "history": [[0, 1], [0.01, 1], [1, 1]]}],
         "gravity": {"g": [0, 0, -G]},
         # the paper's iteration matrix compiles about a third faster than "full"; the converged
-        # steps are the same (FORMULATION §7)
+        # steps are the same (docs/formulation.md §7)
         "analysis": {"kind": "dynamic", "t_end": T_END, "dt": DT, "rho_inf": 0.9,
                      "iteration_matrix": "paper"},
         "output": {"every": 2},

@@ -1,4 +1,4 @@
-"""Tests of beamjax.element (FORMULATION.md §4 (F21)-(F22), §5 (F23)-(F29)).
+"""Tests of beamjax.element (docs/formulation.md §4 (F21)-(F22), §5 (F23)-(F29)).
 
 Independent references: closed forms for extension, torsion and uniform bending (derived in the
 test docstrings), scipy's rotation log map for superposed rigid motions, the Green-Lagrange
@@ -139,7 +139,7 @@ def test_pure_extension():
 
 @pytest.mark.parametrize("zeta", [0.5, 0.2])
 def test_pure_torsion(zeta):
-    """theta_j = -+ (alpha/2) E1: k1 = sin(alpha)/l at every zeta (FORMULATION §4),
+    """theta_j = -+ (alpha/2) E1: k1 = sin(alpha)/l at every zeta (docs/formulation.md §4),
     chi2 = chi3 = 4 sin^2(alpha/2)/l^2, all others 0. (Nodal e2 = (0, cos p, sin p),
     e3 = (0, -sin p, cos p) with p = -+ alpha/2, so e2'.e3 = sin(alpha)/l.)"""
     X, E = _straight_x(2.0)

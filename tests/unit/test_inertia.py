@@ -1,4 +1,4 @@
-"""Inertia kernels (beamjax/inertia.py): FORMULATION §5 (F30), paper [P47], [P57], [P59], [P84]."""
+"""Inertia kernels (beamjax/inertia.py): docs/formulation.md §5 (F30), paper [P47], [P57], [P59], [P84]."""
 
 from functools import partial
 
@@ -222,7 +222,7 @@ def test_kinetic_energy_fixed_axis(alpha):
 def test_reference_inertia_is_material_inertia_rotated():
     # J_ref = E J_mat E^T: 1/2 Omega^T J_ref Omega with Omega along E_1 gives 1/2 w^2 J_mat[0,0]
     E = jnp.asarray(_rotation_matrix(RNG))
-    J_mat = jnp.diag(jnp.array([263.18, 131.59, 131.59]))  # FORMULATION appendix box, kg m
+    J_mat = jnp.diag(jnp.array([263.18, 131.59, 131.59]))  # docs/formulation.md (material sets) box, kg m
     J_ref = ine.reference_inertia(J_mat, E)
     np.testing.assert_allclose(E[:, 0] @ J_ref @ E[:, 0], 263.18, rtol=1e-14)
     np.testing.assert_allclose(E[:, 1] @ J_ref @ E[:, 2], 0.0, atol=1e-12)

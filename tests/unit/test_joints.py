@@ -1,4 +1,4 @@
-"""Tests of beamjax.joints (FORMULATION.md §8, paper §6.2 [P85]–[P91]).
+"""Tests of beamjax.joints (docs/formulation.md §8, paper §6.2 [P85]–[P91]).
 
 Independent references: ``jax.jacfwd`` of Phi for the closed-form B; scipy's rotations
 (``Rotation.from_rotvec`` / ``as_rotvec``, an implementation independent of beamjax.rotation) to
@@ -126,7 +126,7 @@ def test_spherical_allows_all_rotations(grounded):
 def test_weld_rows_have_full_rank_for_any_pair_of_triads():
     # B and A meet at 90 degrees (triad_B = triad_A turned about E3). The weld uses one frame, so its
     # B has rank 6; the rows e_i^A . e_j^B - E_i^A . E_j^B with each node's own triad (the literal
-    # table of FORMULATION §8) would linearize to (E_j^B x E_i^A) . psi, here of rank 1.
+    # table of docs/formulation.md §8) would linearize to (E_j^B x E_i^A) . psi, here of rank 1.
     E_B = E_REF @ R_axis([0, 0, 1], np.pi / 2)
     j = J.make_joint("weld", XA, XA, E_REF, E_B)
     assert np.linalg.matrix_rank(np.asarray(j.jacobian(np.zeros(6), np.zeros(6), 0.0))) == 6

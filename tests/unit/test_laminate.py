@@ -1,4 +1,4 @@
-"""Tests of beamjax.laminate: (F2)-(F9), the FORMULATION.md appendix numbers, transforms, errors."""
+"""Tests of beamjax.laminate: (F2)-(F9), the docs/formulation.md (material sets) numbers, transforms, errors."""
 
 import re
 
@@ -22,7 +22,7 @@ from beamjax.laminate import (
 )
 from beamjax.materials import Isotropic, Lamina
 
-# FORMULATION.md §9: candidate A and set B.
+# docs/formulation.md §9: candidate A and set B.
 MAT_A = Lamina(**shared.EGLASS)
 MAT_B = Lamina(E1=38.6e9, E2=8.27e9, G12=4.14e9, nu12=0.26, density=1800.0, G13=4.14e9, G23=3.0e9)
 RTOL = 2e-5  # appendix numbers are printed to 6 significant digits

@@ -11,7 +11,7 @@ import shared
 
 from beamjax.materials import AbstractMaterial, Isotropic, Lamina
 
-# FORMULATION.md §9, candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy).
+# docs/formulation.md §9, candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy).
 MAT_A = shared.EGLASS
 MAT_B = dict(E1=38.6e9, E2=8.27e9, G12=4.14e9, nu12=0.26, density=1800.0, G13=4.14e9, G23=3.0e9)
 

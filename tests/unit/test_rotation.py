@@ -1,4 +1,4 @@
-"""Tests of beamjax.rotation (FORMULATION.md §4 (F16)-(F18), §7 (F36)).
+"""Tests of beamjax.rotation (docs/formulation.md §4 (F16)-(F18), §7 (F36)).
 
 References are independent of the implementation: 50-digit ``decimal`` arithmetic, with
 Lambda = sum S^k/k!, T = sum (-S)^k/(k+1)! (the right Jacobian of exp), T^{-1} by the adjugate,
@@ -116,7 +116,7 @@ def _sin_cos(t):
 
 
 def ref_coefficients(t2f):
-    """Closed forms of FORMULATION §4 in 80 digits; the limits at t2 = 0."""
+    """Closed forms of docs/formulation.md §4 in 80 digits; the limits at t2 = 0."""
     with localcontext() as ctx:
         ctx.prec = 80
         if t2f == 0.0:

@@ -13,7 +13,7 @@ import shared
 
 from beamjax.scene import FrozenDict, Scene, SceneError, load_scene
 
-# Every table and option of SCENES.md (and the documented extensions) once.
+# Every table and option of docs/scenes.md once.
 FULL_TOML = """
 title = "every feature"
 
@@ -262,7 +262,7 @@ def box_properties(scene):
 
 
 def test_example_section_matches_formulation_appendix():
-    """FORMULATION.md appendix, candidate A, [45,-45,-45,45] box b = h = 1, e = 0.1, flow theory."""
+    """docs/formulation.md (material sets), candidate A, [45,-45,-45,45] box b = h = 1, e = 0.1, flow theory."""
     D, m, J = box_properties(load_scene(EXAMPLE))
     np.testing.assert_allclose(D[0, 0], 9.9903e9, rtol=5e-5)
     np.testing.assert_allclose(D[1, 1], 1.6700e9, rtol=5e-5)

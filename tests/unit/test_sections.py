@@ -1,9 +1,9 @@
 """Tests of beamjax.sections: 𝔻 (F12)-(F14f), mass (F15), solids (§3.2) and given matrices.
 
 Reference values: closed forms (thin-walled moments, Bredt-Batho, G Σ L e³/3, St-Venant torsion of a
-rectangle from Timoshenko & Goodier's table), the appendix of FORMULATION.md, and the S8R shell
-cantilever of ``tests/data/shell_box_cantilever.json`` (a copy of
-``shared/reference/shell_box_cantilever.json``), compared through an independent linear Timoshenko
+rectangle from Timoshenko & Goodier's table), the material sets of docs/formulation.md, and the S8R shell
+cantilever of ``tests/data/shell_box_cantilever.json`` (an independent CalculiX shell model, described in
+docs/validation.md), compared through an independent linear Timoshenko
 beam computation written here.
 """
 
@@ -23,7 +23,7 @@ from beamjax.materials import Isotropic, Lamina
 
 DATA = shared.DATA
 
-# FORMULATION.md §9: candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy, G23 = 3 GPa).
+# docs/formulation.md §9: candidate A (glass-epoxy) and set B (Scotchply E-glass/epoxy, G23 = 3 GPa).
 MAT_A = Lamina(**shared.EGLASS)
 MAT_B = Lamina(38.6e9, 8.27e9, 4.14e9, 0.26, 1800.0, G13=4.14e9, G23=3.0e9)
 ISO = Isotropic(1.0, 0.3, 1.0)
@@ -143,7 +143,7 @@ def test_open_sections_closed_forms(shape, torsion):
 
 
 # ------------------------------------------------------------------------------------------------
-# FORMULATION.md appendix
+# docs/formulation.md (material sets)
 # ------------------------------------------------------------------------------------------------
 
 
@@ -533,7 +533,7 @@ def test_matrix_section():
     assert float(S.section_mass(given)[0]) == 1.0
     assert rel(given.effective()["GJ"], 5.6586e8) < 1e-4
     np.testing.assert_array_equal(given.mass_centre(), [0.0, 0.0])
-    # full-9x9 inversion would be meaningless (FORMULATION §3): the 6x6 block is what is used
+    # full-9x9 inversion would be meaningless (docs/formulation.md §3): the 6x6 block is what is used
     assert rel(1 / np.linalg.inv(Dfull)[0, 0], given.effective()["EA"]) > 0.1
 
 

@@ -1,4 +1,4 @@
-"""Gradients of a transient solve (issue 5): the composite bi-pendulum's tip position at t = T with
+"""Gradients of a transient solve: the composite bi-pendulum's tip position at t = T with
 respect to its ply angles and its ply thickness, reverse mode, against central finite differences of
 the same solve (h = 1e-2 degrees for angles, 1e-5 m for the thickness; Newton tolerance 1e-12 so that
 the FD quotients of the small x-derivatives are not round-off).

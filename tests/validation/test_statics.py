@@ -17,7 +17,7 @@ from beamjax.model import BeamGeometry, Load, Support, arc_nodes, build_model, p
 from beamjax.sections import box, rectangle
 from beamjax.solvers.static import StaticSettings, solve_static
 
-# a copy of shared/reference/shell_box_cantilever.json (S8R shell model, CalculiX)
+# the S8R shell model of the box cantilever (CalculiX), docs/validation.md
 REFERENCE = shared.DATA / "shell_box_cantilever.json"
 
 
@@ -239,7 +239,7 @@ def test_composite_box_cantilever(kind):
 
 def test_coupling_signs():
     """CAS: a tip force +z twists the tip negatively (bending–twist); CUS: +x force twists it
-    positively (extension–twist); signs from the layups (FORMULATION §1, appendix)."""
+    positively (extension–twist); signs from the layups (docs/formulation.md §1, appendix)."""
     L = 10.0
     cas = solve_static(cantilever(composite_box("CAS"), L, 16, [Load("force", [0, 0, 1e3], at=("beam", -1))]),
                        StaticSettings(steps=1))
