@@ -52,7 +52,7 @@ def test_run_and_info_on_the_example(tmp_path, capsys):
     assert cli.main(["run", str(EXAMPLE), "-o", str(out_file), "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     D = printed_matrix(out)
-    # docs/formulation.md (§9 and the material sets), candidate A box: D_00 = 9.9903e9, D_11 = D_22 = 1.6700e9,
+    # docs/formulation.md §9, candidate A box: D_00 = 9.9903e9, D_11 = D_22 = 1.6700e9,
     # flow theory D_33 = D_44 = 3.2040e9, D_55 = 1.6234e9, D_56 = D_57 = -1.1442e6, D_66 = 9.4890e7
     assert D[0, 0] == 9.9903e9
     assert D[1, 1] == D[2, 2] == 1.6700e9 and D[3, 3] == D[4, 4] == 3.2040e9
@@ -115,7 +115,7 @@ def test_unreadable_or_unwritable_files_exit_2(tmp_path, capsys):
 
 
 def test_coupling_summary_of_CAS_and_CUS_boxes():
-    """docs/formulation.md (§9 and the material sets), E-glass set B, [30]_4 walls, flow theory: the printed couplings."""
+    """docs/formulation.md §9, E-glass set B, [30]_4 walls, flow theory: the printed couplings."""
     mat = {"kind": "lamina", "E1": 38.6e9, "E2": 8.27e9, "G12": 4.14e9, "G13": 4.14e9,
            "G23": 3.0e9, "nu12": 0.26, "density": 1800.0}
     scene = load_scene({

@@ -1,4 +1,4 @@
-"""Tests of beamjax.laminate: (F2)-(F9), the docs/formulation.md (material sets) numbers, transforms, errors."""
+"""Tests of beamjax.laminate: (F2)-(F9), the numbers of docs/formulation.md §9, transforms, errors."""
 
 import re
 

@@ -262,7 +262,7 @@ def box_properties(scene):
 
 
 def test_example_section_matches_formulation_appendix():
-    """docs/formulation.md (material sets), candidate A, [45,-45,-45,45] box b = h = 1, e = 0.1, flow theory."""
+    """docs/formulation.md §9, candidate A, [45,-45,-45,45] box b = h = 1, e = 0.1, flow theory."""
     D, m, J = box_properties(load_scene(EXAMPLE))
     np.testing.assert_allclose(D[0, 0], 9.9903e9, rtol=5e-5)
     np.testing.assert_allclose(D[1, 1], 1.6700e9, rtol=5e-5)
