@@ -261,3 +261,29 @@ def test_trajectory_reports_status_and_adjoint_chooses_the_cut_loop():
         np.testing.assert_array_equal(np.asarray(tr.iterations), sol.iterations)
         np.testing.assert_array_equal(np.asarray(tr.factorizations), sol.factorizations)
     assert sol.converged
+
+
+def test_modified_newton_on_a_fast_swinging_steel_pendulum_factors_once_per_step():
+    """A flexible steel double pendulum (two 1 m links, 10 x 4 mm, 4 elements each) swinging
+    down from the horizontal with dt = 1 ms: its axial stiffness (EA/l ≈ 3e7 N/m) turns with the
+    links by ~0.01 rad per step, so the factors of an earlier step do not do. After a step where
+    they failed, the next steps factor at their predictor instead of trying them first: about one
+    factorization and 2.3 iterations per step (trying them first cost 1.45 and 3.3), against two
+    and two for full Newton, at the same answer."""
+    from beamjax.sections import rectangle
+
+    steel = Isotropic(E=2.1e11, nu=0.3, density=7850.0)
+    model = pendulum_model([1.0, 1.0], 4, rectangle(0.010, 0.004, steel))
+    runs = {m: solve_dynamic(model, DynamicSettings(t_end=0.6, dt=1e-3, rho_inf=0.8, tolerance=1e-6,
+                                                    newton=m))
+            for m in ("modified", "full")}
+    for sol in runs.values():
+        assert sol.status == "success", sol.message
+    late = slice(300, None)  # the fast part of the swing
+    mod, full = runs["modified"], runs["full"]
+    assert np.all(full.factorizations[1:] == full.iterations[1:])
+    assert np.mean(full.iterations[1:][late]) == 2.0
+    assert np.mean(mod.factorizations[1:][late]) <= 1.1
+    assert np.mean(mod.iterations[1:][late]) <= 2.6
+    assert np.sum(mod.factorizations) < 0.6 * np.sum(full.factorizations)
+    np.testing.assert_allclose(mod.q[:, :, :3], full.q[:, :, :3], rtol=0, atol=2e-7)
