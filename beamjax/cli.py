@@ -577,7 +577,9 @@ def _compilation_cache() -> None:
     import jax
 
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    # every program, also the many small ones of building a model (sections, joints) that each
+    # compile in well under a second but add up to seconds per process
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def main(argv=None) -> int:
