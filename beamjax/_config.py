@@ -8,19 +8,14 @@ float64 default holds wherever beamjax is imported.
 The solvers' compiled programs (`solver_jit`: the time-step chunk, the initial state, the static
 load step, the modal solve; the gradient, optimisation-step and sweep programs of
 `beamjax.design`) are compiled with `SOLVER_OPTIONS`, per program, so that a user's
-other JAX code is not affected. The first two options shorten the compilation of the solver
-programs and leave their run time unchanged, the third makes batched programs faster (`benchmarks/dynamics.py`,
-`benchmarks/peers.py`, docs/performance.md):
+other JAX code is not affected. Both options shorten the compilation of the solver programs and
+leave their run time unchanged (`benchmarks/dynamics.py`, docs/performance.md):
 
 * ``xla_llvm_disable_expensive_passes``: LLVM's expensive optimisation passes are skipped; they
   take about a fifth of the compile time and gain nothing measurable at run time;
 * ``xla_cpu_use_fusion_emitters = False``: XLA:CPU's elemental emitters instead of its MLIR fusion
   emitters, which compile the many small fused kernels of a time-step chunk more slowly for the
-  same run time;
-* ``xla_cpu_experimental_ynn_fusion_type = ""``: no element-wise fusions handed to YNNPACK. Its
-  fused kernels of the batched element arithmetic (designs x elements x 3 x 3 operands) run at
-  about 1 GFLOP/s; XLA's own loops run the same fusions faster: 64 designs of the flexible steel
-  pendulum take 250 instead of 310 us per design and time step, single runs are unchanged.
+  same run time.
 
 An option that the installed jaxlib does not know is left out (probed once, on first use, with a
 trivial program), so a newer or older jax only loses the speed-up.
@@ -33,8 +28,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-SOLVER_OPTIONS = {"xla_llvm_disable_expensive_passes": True, "xla_cpu_use_fusion_emitters": False,
-                  "xla_cpu_experimental_ynn_fusion_type": ""}
+SOLVER_OPTIONS = {"xla_llvm_disable_expensive_passes": True, "xla_cpu_use_fusion_emitters": False}
 
 
 @functools.cache
