@@ -294,8 +294,10 @@ def newton_solve(
         if modified:  # from the kept factors
             dq_new = _where(need_dir & ~want, lambda: direction(s.factors), s.dq)
         else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
-            # the factors are not carried (a copy of them per pass costs more than it is worth)
-            dq_new = _where(need_dir, lambda: direction(_linalg.band_factor(band)), s.dq)
+            # the factors are not carried (a copy of them per pass costs more than it is worth).
+            # Almost every pass needs it: under vmap a select, not a conditional (the batched
+            # factorization runs slower inside a conditional)
+            dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s.dq)
         return NewtonState(
             q=q_b,
             r=r_b,
