@@ -5,7 +5,8 @@
     beamjax check SCENE.toml                 # validate only
     beamjax info RESULTS.h5 [--scene]        # what a results file holds
     beamjax plot RESULTS.h5 -o OUT.png       # tip displacements vs time / load factor, or modes
-    beamjax sweep SCENE.toml --set PATH=VALUES [--set ...] -o SWEEP.h5   # many designs (vmap)
+    beamjax sweep SCENE.toml --set PATH=VALUES [--set ...] -o SWEEP.h5   # many designs (vmap),
+                                            # [--devices N]: sharded over N CPU devices (one per core)
     beamjax optimize SCENE.toml --objective "minimize DATASET[INDEX]" --vary PATH[=LO:HI] ...
                                             # [--constraint "EXPR <= V"] [--starts K] -o OPT.toml
 

@@ -11,7 +11,7 @@ import shared
 import beamjax.cli as cli
 from beamjax.io.hdf5 import read_results
 from beamjax.results import Results
-from beamjax.scene import load_scene
+from beamjax.scene import SceneError, load_scene
 
 EXAMPLE = shared.EXAMPLES / "paper_box.toml"
 
@@ -347,12 +347,15 @@ def test_parse_objective_rejects_bad_text():
     assert float(obj({"beams/b/x": np.array([[[0.0, 0.0, -3.0]]])})) == -3.0
 
 
-def test_sweep_shards_over_one_cpu_device_per_core(tmp_path):
+def test_sweep_shards_over_one_cpu_device_per_core(tmp_path, monkeypatch):
     """``beamjax sweep`` in a fresh process splits the host CPU into one XLA device per core it
-    may use (XLA:CPU runs one batched program on about one thread), or into ``--devices``."""
+    may use (XLA:CPU runs one batched program on about one thread); ``--devices N`` asks for N,
+    unless XLA_FLAGS sets a count or JAX has started (then nothing changes)."""
     import os
     import subprocess
     import sys
+
+    from jax._src import xla_bridge
 
     scene = tmp_path / "tiny.toml"
     scene.write_text(TINY)
@@ -360,10 +363,22 @@ def test_sweep_shards_over_one_cpu_device_per_core(tmp_path):
     env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
                                 if not f.startswith("--xla_force_host_platform_device_count"))
     cores = len(os.sched_getaffinity(0))
-    for extra, n in (([], cores), (["--devices", "3"], 3)):
-        cmd = [sys.executable, "-m", "beamjax.cli", "sweep", str(scene), "--set", "loads.0.value=[" +
-               ",".join(f"[0,0,{p}]" for p in (5, 10)) + "]", *extra]
-        out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-        assert out.returncode == 0, out.stderr
-        assert f"swept 2 designs (loads.0.value) on {n} device(s)" in out.stdout, out.stdout
-    assert cli.main(["sweep", str(scene), "--set", "loads.0.value=[[0,0,5]]", "--devices", "0"]) == 2
+    cmd = [sys.executable, "-m", "beamjax.cli", "sweep", str(scene), "--set",
+           "loads.0.value=[[0,0,5],[0,0,10]]"]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert f"swept 2 designs (loads.0.value) on {cores} device(s)" in out.stdout, out.stdout
+    # the flag itself, in this process (whose backend has started: pretend it has not)
+    monkeypatch.setattr(xla_bridge, "backends_are_initialized", lambda: False)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0")
+    cli._cpu_devices(3)
+    assert os.environ["XLA_FLAGS"] == ("--xla_backend_optimization_level=0 "
+                                       "--xla_force_host_platform_device_count=3")
+    cli._cpu_devices(5)  # a count is set: left as it is
+    assert os.environ["XLA_FLAGS"].endswith("device_count=3")
+    monkeypatch.setenv("XLA_FLAGS", "")
+    monkeypatch.setenv("BEAMJAX_COORDINATOR", "127.0.0.1:1")  # multi-process: one device each
+    cli._cpu_devices(None)
+    assert os.environ["XLA_FLAGS"] == ""
+    with pytest.raises(SceneError, match="--devices = 0"):
+        cli._cpu_devices(0)
