@@ -303,22 +303,27 @@ def _lapack_unless_batched(pure):
 def _block_lu_pure(D):
     """``D[perm] = L U`` of one (b, b) block: (packed lu (b, b), perm (b,) int32).
 
-    LAPACK getf2's algorithm in jax.numpy: at step j the first row of largest ``|entry|`` in
-    column j among rows j.. is swapped into row j, and only the trailing block (rows and columns
-    > j) is updated, so the same pivots and packed factors result (to round-off) in about a
-    third of the arithmetic of an unswapped elimination on the whole block."""
+    Rows are not swapped while eliminating: step j takes as pivot the first row of largest
+    ``|entry|`` in column j among the rows not yet pivotal, eliminates column j from the other
+    such rows (keeping their multipliers in column j), and the packed factors are the rows in
+    pivot order at the end (LAPACK's layout, and its choice except between exactly equal
+    candidates, where LAPACK takes the first in its swapped row order)."""
     b = D.shape[-1]
-    A, perm = D, jnp.arange(b, dtype=jnp.int32)
+    rows = jnp.arange(b)
+    A, used, order = D, jnp.zeros(b, bool), []
     for j in range(b):
-        p = j + jnp.argmax(jnp.abs(A[j:, j])).astype(jnp.int32)
-        row_j, row_p = A[j], A[p]
-        A = A.at[j].set(row_p).at[p].set(row_j)
-        perm_j, perm_p = perm[j], perm[p]
-        perm = perm.at[j].set(perm_p).at[p].set(perm_j)
+        col = A[:, j]
+        p = jnp.argmax(jnp.where(used, -1.0, jnp.abs(col)))
+        is_p = rows == p
+        prow = jnp.sum(jnp.where(is_p[:, None], A, 0), axis=0)
+        used = used | is_p
         if j < b - 1:
-            l = A[j + 1:, j] / A[j, j]
-            A = A.at[j + 1:, j].set(l).at[j + 1:, j + 1:].add(-l[:, None] * A[j, j + 1:][None, :])
-    return A, perm
+            l = jnp.where(used, 0.0, col / prow[j])
+            A = A - jnp.where((rows > j)[None, :], l[:, None] * prow[None, :], 0)
+            A = jnp.where((~used)[:, None] & (rows == j)[None, :], l[:, None], A)
+        order.append(p)
+    perm = jnp.stack(order).astype(jnp.int32)
+    return A[perm], perm
 
 
 def _lower_solve(lu, y):
