@@ -295,8 +295,8 @@ def newton_solve(
             dq_new = _where(need_dir & ~want, lambda: direction(s.factors), s.dq)
         else:  # from the matrix at the accepted trial (a new direction follows an accepted trial);
             # the factors are not carried (a copy of them per pass costs more than it is worth).
-            # Almost every pass needs it: under vmap a select, not a conditional (the batched
-            # factorization runs slower inside a conditional)
+            # Almost every pass needs it, so a batch-wide conditional would save nothing: under
+            # vmap this is a select
             dq_new = jax.lax.cond(need_dir, lambda: direction(_linalg.band_factor(band)), lambda: s.dq)
         return NewtonState(
             q=q_b,
