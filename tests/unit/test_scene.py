@@ -11,7 +11,7 @@ import pytest
 
 import shared
 
-from beamjax.scene import FrozenDict, Scene, SceneError, load_scene
+from beamjax.scene import FrozenDict, SceneError, load_scene
 
 # Every table and option of docs/scenes.md once.
 FULL_TOML = """
@@ -194,17 +194,8 @@ def cheap(d):
     return d
 
 
-def leaves_by_path(scene):
-    return {p: np.asarray(scene.get(p)) for p in scene.numeric_paths()}
-
-
-def assert_scenes_equal(a: Scene, b: Scene):
-    assert a.structure == b.structure
-    la, lb = leaves_by_path(a), leaves_by_path(b)
-    assert la.keys() == lb.keys()
-    for p in la:
-        assert la[p].dtype == lb[p].dtype, p
-        np.testing.assert_array_equal(la[p], lb[p], err_msg=p)
+leaves_by_path = shared.scene_leaves
+assert_scenes_equal = shared.assert_scenes_equal
 
 
 # ----------------------------------------------------------------------------------------------

@@ -90,17 +90,7 @@ def generated_scenes():
     return out
 
 
-def leaves(scene):
-    return {p: np.asarray(scene.get(p)) for p in scene.numeric_paths()}
-
-
-def assert_same(a: Scene, b: Scene):
-    assert a.structure == b.structure
-    la, lb = leaves(a), leaves(b)
-    assert la.keys() == lb.keys()
-    for p in la:
-        assert la[p].dtype == lb[p].dtype, p
-        np.testing.assert_array_equal(la[p], lb[p], err_msg=p)
+assert_same = shared.assert_scenes_equal
 
 
 def round_trip(scene: Scene) -> Scene:
