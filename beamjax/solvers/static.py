@@ -1,6 +1,6 @@
 """Nonlinear statics: load stepping with Newton–Raphson and step cutting (docs/formulation.md §4–6).
 
-The load factor t goes from 0 to 1 in ``steps`` equal steps. One algorithm, traced: `advance`
+The load factor t goes from 0 to 1 in ``steps`` equal steps. One algorithm, traced: `_advance`
 takes the solve from one scheduled load factor to the next as a ``lax.while_loop`` over tries —
 each try a secant predictor and one Newton solve (`load_step`: supported DOFs set, the Newton core,
 rotation vectors rescaled, F36). When a try fails (no convergence in ``max_iterations``, or a
@@ -8,17 +8,18 @@ non-finite residual), the increment is halved and retried, up to ``max_cuts`` co
 after a successful cut step the solver works its way back to the scheduled load factors. A step
 that still fails stops the solve.
 
-Two drivers of the same `advance`:
+Both drivers run the same ``lax.scan`` of `_advance` over scheduled steps (`_scheduled_steps`):
 
-* `static_path`: a ``lax.scan`` over the scheduled steps, one traced program (``jit``, ``vmap``,
+* `static_path`: the scan over all the scheduled steps, one traced program (``jit``, ``vmap``,
   ``jax.grad``; the stored states differentiated implicitly);
-* `solve_static`: a thin host loop calling the compiled `advance` once per scheduled step, for
-  progress and streaming (``on_step``). It returns a `StaticSolution` with every converged step,
-  and on failure ``status="failed"`` and a message that names the load step and the residual
-  history.
+* `solve_static`: a host loop over *chunks* of ``settings.chunk`` scheduled steps (`run_chunk`,
+  one compiled program; the last, partial chunk computes only its remaining steps), for progress
+  and streaming (``on_step``) between chunks. The load path of a scene with no more steps than a
+  chunk is one call of one program. It returns a `StaticSolution` with every converged step, and
+  on failure ``status="failed"`` and a message that names the load step and the residual history.
 
-`advance` compiles once per model structure and is reused for every step and every later solve
-of a model of the same structure.
+`run_chunk` compiles once per model structure and settings and is reused for every chunk and
+every later solve of a model of the same structure.
 """
 
 from __future__ import annotations
@@ -37,9 +38,9 @@ from .newton import implicit_root, newton_solve, stop_gradient
 from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 from .status import message as status_message
 
-__all__ = ["ADJOINTS", "PathState", "StaticSettings", "StaticSolution", "StaticPath", "advance",
-           "failure_message", "initial_path_state", "load_step", "solve_static", "static_path",
-           "stiffness_scale"]
+__all__ = ["ADJOINTS", "PathState", "StaticSettings", "StaticSolution", "StaticPath",
+           "failure_message", "initial_path_state", "load_step", "run_chunk", "solve_static",
+           "static_path", "stiffness_scale"]
 
 ADJOINTS = ("implicit", None)
 # a load factor within this many ulps of a scheduled one has reached it
@@ -58,6 +59,8 @@ class StaticSettings(eqx.Module):
             slope (default 0: full Newton steps, robustness from step cutting; a residual-based
             line search slows the roll-up of slender beams, whose first iterate carries a large
             spurious axial force that full steps remove in one or two iterations).
+        chunk: scheduled steps per compiled chunk of `solve_static` (progress and streaming
+            between chunks; at most ``steps`` are run per call).
     """
 
     steps: int = eqx.field(static=True, default=10)
@@ -65,9 +68,11 @@ class StaticSettings(eqx.Module):
     max_iterations: int = eqx.field(static=True, default=25)
     max_cuts: int = eqx.field(static=True, default=6)
     line_search: int = eqx.field(static=True, default=0)
+    chunk: int = eqx.field(static=True, default=64)
 
     def __check_init__(self):
-        for name, lo in (("steps", 1), ("max_iterations", 1), ("max_cuts", 0), ("line_search", 0)):
+        for name, lo in (("steps", 1), ("max_iterations", 1), ("max_cuts", 0), ("line_search", 0),
+                         ("chunk", 1)):
             v = getattr(self, name)
             if int(v) != v or v < lo:
                 raise ValueError(f"analysis.{name} = {v!r} is invalid: need an integer >= {lo}")
@@ -159,7 +164,7 @@ def load_step(model, z, t, k, settings: StaticSettings):
 
 
 class PathState(eqx.Module):
-    """The carry of the load stepping (`advance`).
+    """The carry of the load stepping (`_advance`).
 
     Attributes:
         i: scheduled steps done; ``t``: the load factor reached; ``z``: the state there.
@@ -198,9 +203,10 @@ def initial_path_state(model, settings: StaticSettings) -> PathState:
                      history=jnp.full((settings.max_iterations + 1,), jnp.nan, dtype))
 
 
-def _advance(model, k, settings: StaticSettings, s: PathState) -> PathState:
+def _advance(model, k, settings: StaticSettings, s: PathState, active=True) -> PathState:
     """Load steps from ``s`` to the next scheduled load factor (or to the failure): a
-    ``lax.while_loop`` over tries. Nothing is computed once the solve has failed."""
+    ``lax.while_loop`` over tries. Nothing is computed once the solve has failed, or when
+    ``active`` (a traced bool) is False."""
     dtype = s.t.dtype
     n_steps = settings.steps
     step0 = jnp.asarray(1.0 / n_steps, dtype)
@@ -211,7 +217,7 @@ def _advance(model, k, settings: StaticSettings, s: PathState) -> PathState:
                     (jnp.int32(0), jnp.int32(0), jnp.int32(SUCCESS)))
 
     def cond(s):
-        return (s.i < i_goal) & ~s.failed
+        return (s.i < i_goal) & ~s.failed & active
 
     def body(s):
         t_next = s.t + step0 / 2.0 ** s.cuts.astype(dtype)
@@ -245,15 +251,30 @@ def _advance(model, k, settings: StaticSettings, s: PathState) -> PathState:
     return jax.lax.while_loop(cond, body, s)
 
 
+def _scheduled_steps(model, k, settings: StaticSettings, s: PathState, n: int, n_remaining):
+    """A ``lax.scan`` of `_advance` over ``n`` (static) scheduled steps from ``s``, of which only
+    the first ``n_remaining`` (traced) are computed. Returns the final state and, per step,
+    (t, z, iterations, factorizations, residual, status code) after it (`_step_status`)."""
+    i0 = s.i
+
+    def scheduled(s, j):
+        s = _advance(model, k, settings, s, j < n_remaining)
+        return s, (s.t, s.z, s.iterations, s.factorizations, s.residual, _step_status(s, i0 + j + 1))
+
+    return jax.lax.scan(scheduled, s, jnp.arange(n))
+
+
 @solver_jit
-def advance(model, k, settings: StaticSettings, state: PathState) -> PathState:
-    """`PathState` at the next scheduled load factor (or at the failure), compiled: the step of
-    `solve_static`'s host loop (the same algorithm as `static_path`)."""
-    return _advance(model, k, settings, state)
+def run_chunk(model, k, settings: StaticSettings, state: PathState, n_remaining):
+    """``min(settings.chunk, settings.steps)`` scheduled steps from ``state`` in one compiled
+    program, the first ``n_remaining`` (a traced int) computed: the step of `solve_static`'s host
+    loop. Returns ``(state, (t, z, iterations, factorizations, residual, code))``, arrays per step
+    as `_scheduled_steps`."""
+    return _scheduled_steps(model, k, settings, state, min(settings.chunk, settings.steps), n_remaining)
 
 
 def _step_status(s: PathState, i):
-    """Status code of scheduled step ``i`` after `advance` to it: the worst code of its sub-steps;
+    """Status code of scheduled step ``i`` after `_advance` to it: the worst code of its sub-steps;
     the failed try's code for the step where the solve stopped, `step_failed` after it."""
     return jnp.where(s.i >= i, s.code, jnp.where(s.i == i - 1, s.fail_code, code(RESULTS.step_failed)))
 
@@ -287,21 +308,24 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
     ts, qs, its, nfs, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0], [0.0], \
         [np.zeros((model.n_joints, 6))]
     n_roundoff, status, message = 0, "success", ""
-    for _ in range(settings.steps):
-        s = advance(model, k, settings, s)
+    while len(ts) - 1 < settings.steps:
+        done = len(ts) - 1
+        s, outs = run_chunk(model, k, settings, s, jnp.int32(min(settings.chunk, settings.steps - done)))
+        t_c, z_c, its_c, nfs_c, res_c, codes_c = jax.device_get(outs)
+        for j in range(int(s.i) - done):  # the converged scheduled steps of this chunk
+            n_roundoff += int(codes_c[j]) == ROUNDOFF
+            q_new, lam_new = model.split(z_c[j])
+            ts.append(float(t_c[j]))
+            qs.append(np.asarray(q_new))
+            lams.append(np.asarray(lam_new))
+            its.append(int(its_c[j]))
+            nfs.append(int(nfs_c[j]))
+            res.append(float(res_c[j]))
+            if on_step is not None:
+                on_step(len(ts) - 1, ts[-1], qs[-1], its[-1], res[-1])
         if bool(s.failed):
             status, message = "failed", failure_message(s, settings)
             break
-        n_roundoff += int(s.code) == ROUNDOFF
-        q_new, lam_new = model.split(np.asarray(s.z))
-        ts.append(float(s.t))
-        qs.append(q_new)
-        lams.append(lam_new)
-        its.append(int(s.iterations))
-        nfs.append(int(s.factorizations))
-        res.append(float(s.residual))
-        if on_step is not None:
-            on_step(len(ts) - 1, ts[-1], qs[-1], its[-1], res[-1])
     if status == "success":
         message = f"converged in {len(ts) - 1} load steps, {int(np.sum(its))} Newton iterations"
         if n_roundoff:
@@ -358,8 +382,8 @@ def static_path(model, settings: StaticSettings = StaticSettings(), adjoint: Opt
         -> StaticPath:
     """Nonlinear statics as one traced program: ``jit``, ``vmap`` and ``jax.grad``/``jvp`` work.
 
-    The algorithm of `solve_static` (`advance`), as a ``lax.scan`` over the ``steps`` scheduled
-    load factors (cut sub-steps are not stored). A failure is data (``status``, ``failed_at``),
+    The algorithm of `solve_static` (`_scheduled_steps`), as one ``lax.scan`` over the ``steps``
+    scheduled load factors (cut sub-steps are not stored). A failure is data (``status``, ``failed_at``),
     never an exception inside jit.
 
     Args:
@@ -383,11 +407,7 @@ def static_path(model, settings: StaticSettings = StaticSettings(), adjoint: Opt
     k = stiffness_scale(model_c)
     s0 = initial_path_state(model_c, settings)
 
-    def scheduled(s, i):
-        s = _advance(model_c, k, settings, s)
-        return s, (s.z, s.iterations, s.factorizations, s.residual, _step_status(s, i))
-
-    s, (Z, its, nfs, res, codes) = jax.lax.scan(scheduled, s0, jnp.arange(1, n_steps + 1))
+    s, (_, Z, its, nfs, res, codes) = _scheduled_steps(model_c, k, settings, s0, n_steps, n_steps)
     first = lambda a, x: jnp.concatenate([jnp.asarray(x, a.dtype)[None], a])  # noqa: E731
     Z = jnp.concatenate([s0.z[None], Z])
     its, nfs, res, codes = first(its, 0), first(nfs, 0), first(res, 0.0), first(codes, SUCCESS)
