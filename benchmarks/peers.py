@@ -23,6 +23,12 @@ tolerance 1e-6. beamjax uses its 3-D element in both cases (the motion stays in 
   a loop of single ``beamjax.solve`` calls (compiled on the first design), and Exudyn 2-D in a
   serial loop (3-D with ``--exudyn-3d-batch``: about 2 s per design). The tips at t_end of every
   design are compared with Exudyn 2-D's.
+* statics: the roll-up of a steel cantilever (the pendulum's section, 1 m, clamped) into a full
+  circle by a tip moment 2 pi EI / L in ``--rollup-steps`` load steps (``--rollup-n`` elements;
+  ``benchmarks/exudyn_rollup.py`` holds the Exudyn model): beamjax's `solve` (the whole load path
+  one compiled program) against Exudyn's static solver with its 2-D and 3-D elements, full Newton
+  in both, alternating; the cost per Newton iteration (the solve's wall time over its
+  iterations) and each code's tip distance from the exact tip (the clamp).
 * compile: the README's quick-start scene ``examples/bipendulum.toml`` run by the CLI in a fresh
   process with an empty persistent compilation cache (cold), then again with that cache (warm);
   the compile time is the one the results file records.
@@ -118,6 +124,50 @@ def single(args):
     return rows
 
 
+def rollup_scene(n, steps):
+    """The steel cantilever rolled up into a full circle (SI units; as `exudyn_rollup`)."""
+    from exudyn_pendulum import section
+
+    moment = 2.0 * np.pi * section()["EIy"]  # L = 1 m
+    return {
+        "title": "steel cantilever rolled up into a circle",
+        "materials": {"steel": {"kind": "isotropic", "E": E_STEEL, "nu": 0.3, "density": 7850.0}},
+        "sections": {"bar": {"shape": "rectangle", "width": 0.010, "height": 0.004, "material": "steel"}},
+        "beams": [{"name": "beam", "points": [[0, 0, 0], [1, 0, 0]], "elements": n, "section": "bar",
+                   "e2": [0, 1, 0]}],
+        "supports": [{"at": "beam:start", "fix": "all"}],
+        "loads": [{"kind": "moment", "at": "beam:end", "value": [0.0, -moment, 0.0]}],
+        "analysis": {"kind": "static", "steps": steps},
+    }
+
+
+def statics(args):
+    import beamjax
+    from beamjax.scene import load_scene
+    from exudyn_rollup import build_and_solve
+
+    scene = load_scene(rollup_scene(args.rollup_n, args.rollup_steps))
+    t = time.perf_counter()
+    beamjax.solve(scene)
+    rows = {"beamjax": {"first_call_s": time.perf_counter() - t}}
+    for _ in range(args.repeats):
+        for variant in ("beamjax", "exudyn 2d", "exudyn 3d"):
+            if variant == "beamjax":
+                res = beamjax.solve(scene)
+                its = int(np.sum(np.asarray(res.data["solver/iterations"])))
+                wall, tip, ok = res.run_seconds, np.asarray(res.data["beams/beam/x"])[-1, -1], res.converged
+            else:
+                out = build_and_solve(variant.split()[1], n_elements=args.rollup_n,
+                                      load_steps=args.rollup_steps)
+                wall, its, tip, ok = out["wall_s"], out["newton_iterations"], out["tip"], out["converged"]
+            row = {"solve_ms": 1e3 * wall, "newton_iterations": its, "iteration_us": 1e6 * wall / its,
+                   "tip_error_m": float(np.linalg.norm(tip)), "converged": bool(ok)}
+            best = rows.get(variant, {})
+            if row["iteration_us"] < best.get("iteration_us", np.inf):
+                rows[variant] = {**best, **row}
+    return {"n": args.rollup_n, "load_steps": args.rollup_steps, "rows": rows}
+
+
 def _factorizations(res):
     """Factorizations per step from the run's message (the results file does not store them)."""
     words = res.message.split()
@@ -207,7 +257,9 @@ def main():
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--exudyn-3d-batch", action="store_true")
-    p.add_argument("--skip", nargs="*", default=[], choices=["single", "batch", "compile"])
+    p.add_argument("--rollup-n", type=int, default=16, help="elements of the static roll-up")
+    p.add_argument("--rollup-steps", type=int, default=40, help="load steps of the static roll-up")
+    p.add_argument("--skip", nargs="*", default=[], choices=["single", "batch", "statics", "compile"])
     args = p.parse_args()
     import jax
 
@@ -222,7 +274,7 @@ def main():
     if OUT.exists():  # keep the parts not rerun, and the batches run on another number of devices
         old = json.loads(OUT.read_text())
         result.update({k: v for k, v in old.items() if k.startswith("batch_") and k != batch_key})
-        result.update({k: old[k] for k in ("single", "compile") if k in old and k in args.skip})
+        result.update({k: old[k] for k in ("single", "statics", "compile") if k in old and k in args.skip})
         if "batch" in args.skip and batch_key in old:
             result[batch_key] = old[batch_key]
     if "single" not in args.skip:
@@ -234,6 +286,12 @@ def main():
                       f"{row['tip_diff_to_exudyn_2d_m']:.1e} m", flush=True)
     if "batch" not in args.skip:
         result[batch_key] = batch(args)
+    if "statics" not in args.skip:
+        result["statics"] = statics(args)
+        for v, row in result["statics"]["rows"].items():
+            print(f"roll-up {v:10s} {row['solve_ms']:8.2f} ms, {row['newton_iterations']} iterations, "
+                  f"{row['iteration_us']:7.1f} us/iteration, tip error {row['tip_error_m']:.1e} m",
+                  flush=True)
     if "compile" not in args.skip:
         result["compile"] = compile_times()
         print("compile:", result["compile"], flush=True)
@@ -264,6 +322,12 @@ def ratios(result):
             rate, key = top["designs_per_s"], f"batch{top['batch']}_{m}_{b['devices']}_devices"
             r[f"{key}_over_exudyn_2d_loop"] = rate / b["exudyn_2d_loop_designs_per_s"]
             r[f"{key}_over_beamjax_loop"] = rate / b[f"beamjax_loop_{m}_designs_per_s"]
+    st = result.get("statics")
+    if st:
+        rows = st["rows"]
+        for kind in ("2d", "3d"):
+            r[f"rollup_exudyn_{kind}_iteration_over_beamjax_iteration"] = (
+                rows[f"exudyn {kind}"]["iteration_us"] / rows["beamjax"]["iteration_us"])
     c = result.get("compile")
     if c:
         r["quick_start_compile_cold_s"] = c["cold"]["compile_s"]
