@@ -22,8 +22,9 @@ Exit status: 0 success, 2 invalid scene or unreadable file (message on stderr, n
 failure are kept in the results file).
 
 Compiled programs are kept in JAX's persistent compilation cache (``~/.cache/beamjax/xla``;
-``BEAMJAX_CACHE_DIR`` moves it, ``BEAMJAX_CACHE_DIR=off`` disables it), so repeated runs of scenes
-of the same structure skip compilation.
+``BEAMJAX_CACHE_DIR`` moves it, ``BEAMJAX_CACHE_DIR=off`` disables it) and the solver programs'
+exported form in its ``programs`` folder, so repeated runs of scenes of the same structure skip
+tracing and compiling them.
 
 ``run`` first prints, for every section of the scene, the 9x9 section stiffness 𝔻 ((F13)/(F14e)
 of docs/formulation.md) about the mass centre, the mass m and inertia J per unit length (F15), the effective
@@ -560,35 +561,42 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _compilation_cache() -> None:
-    """JAX's persistent compilation cache for the command line: a second run of a scene of the
-    same structure loads its compiled programs instead of compiling them (tens of seconds for a
+def _compilation_cache():
+    """JAX's persistent compilation cache for the command line, and the store of exported solver
+    programs in its ``programs`` folder (returned; None when off): a second run of a scene of the
+    same structure loads its programs instead of tracing and compiling them (seconds for a
     transient). Directory: $BEAMJAX_CACHE_DIR, else $XDG_CACHE_HOME/beamjax/xla, else
-    ~/.cache/beamjax/xla; ``BEAMJAX_CACHE_DIR=off`` disables it."""
+    ~/.cache/beamjax/xla; ``BEAMJAX_CACHE_DIR=off`` disables both."""
     path = os.environ.get("BEAMJAX_CACHE_DIR")
     if path == "off":
-        return
+        return None
     if not path:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         path = os.path.join(base, "beamjax", "xla")
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:
-        return  # an unwritable cache is no error: the run just compiles
+        return None  # an unwritable cache is no error: the run just compiles
     import jax
 
     jax.config.update("jax_compilation_cache_dir", path)
     # every program, also the many small ones of building a model (sections, joints) that each
     # compile in well under a second but add up to seconds per process
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    from .io.programs import ProgramStore
+
+    return ProgramStore(os.path.join(path, "programs"))
 
 
 def main(argv=None) -> int:
     """Entry point of the ``beamjax`` console script; returns the exit status."""
     args = _parser().parse_args(argv)
-    _compilation_cache()
+    store = _compilation_cache()
+    from ._config import program_store
+
     try:
-        return args.fn(args)
+        with program_store(store):
+            return args.fn(args)
     except SceneError as e:
         print(f"beamjax {args.command}: invalid scene: {e}", file=sys.stderr)
         return 2

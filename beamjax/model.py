@@ -88,6 +88,11 @@ class FrozenArray:
     def __repr__(self):
         return f"FrozenArray(shape={self.array.shape}, dtype={self.array.dtype})"
 
+    def __reduce__(self):
+        # the array alone: the hash is rebuilt on unpickling (it depends on the process's string
+        # hashing), so equal arrays pickle to equal bytes (the keys of exported programs)
+        return FrozenArray, (self.array,)
+
 
 # ----------------------------------------------------------------------------------------------
 # Reference geometry

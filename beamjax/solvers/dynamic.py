@@ -37,6 +37,7 @@ report, and every finished step is kept.
 from __future__ import annotations
 
 import concurrent.futures
+import contextvars
 import dataclasses
 import math
 from typing import Callable, Optional
@@ -399,7 +400,7 @@ def _run_chunk(model, st, ok, k, settings: DynamicSettings, n_remaining, cuts=Tr
     return st, ok, {**outs, "kinetic": kin, "strain": strain, "potential": pot}
 
 
-run_chunk = solver_jit(_run_chunk)  # XLA options: beamjax/_config.py
+run_chunk = solver_jit(_run_chunk, export=True)  # XLA options, exported programs: beamjax/_config.py
 
 
 def _initial_state(model, settings: DynamicSettings):
@@ -427,7 +428,7 @@ def _initial_state(model, settings: DynamicSettings):
     return st, k
 
 
-_start = solver_jit(_initial_state)
+_start = solver_jit(_initial_state, export=True)
 
 
 def initial_state(model, settings: DynamicSettings):
@@ -462,7 +463,8 @@ def start(model, settings: DynamicSettings, compile_chunk: bool = True):
     globally, or pass False."""
     if compile_chunk:
         with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-            initial = pool.submit(_start, model, settings)
+            # in a copy of this context: the worker sees the caller's `program_store`
+            initial = pool.submit(contextvars.copy_context().run, _start, model, settings)
             run_chunk(*_chunk_arguments(model, settings))
             st, k = initial.result()
     else:

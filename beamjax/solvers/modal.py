@@ -51,6 +51,8 @@ differentiated; ``jax.grad`` and ``jax.jacfwd`` both work). Mode shapes are retu
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -377,7 +379,7 @@ class ModalSolution(SolverResult):
     residual: jax.Array
 
 
-@solver_jit
+@functools.partial(solver_jit, export=True)
 def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int = 200, shift=0.0,
                    tol: float = 1e-10) -> ModalSolution:
     """Lowest natural frequencies of ``model`` about the state ``z`` (docs/formulation.md §5, §7).

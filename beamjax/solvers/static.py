@@ -24,6 +24,7 @@ every later solve of a model of the same structure.
 
 from __future__ import annotations
 
+import functools
 from typing import Callable, Optional
 
 import equinox as eqx
@@ -112,7 +113,7 @@ class StaticSolution(eqx.Module):
         return self.status == "success"
 
 
-@solver_jit
+@functools.partial(solver_jit, export=True)
 def _joint_scaling(model):
     return jax.lax.stop_gradient(model.translational_stiffness_scale())
 
@@ -264,7 +265,7 @@ def _scheduled_steps(model, k, settings: StaticSettings, s: PathState, n: int, n
     return jax.lax.scan(scheduled, s, jnp.arange(n))
 
 
-@solver_jit
+@functools.partial(solver_jit, export=True)
 def run_chunk(model, k, settings: StaticSettings, state: PathState, n_remaining):
     """``min(settings.chunk, settings.steps)`` scheduled steps from ``state`` in one compiled
     program, the first ``n_remaining`` (a traced int) computed: the step of `solve_static`'s host

@@ -83,6 +83,22 @@ def test_solve_equals_solve_dynamic_on_the_scene_model(run):
     np.testing.assert_array_equal(results["energy/kinetic"], solution.kinetic)
 
 
+def test_exported_programs_give_the_same_transient(run, tmp_path):
+    """Inside `program_store` (what the command line sets up), the solve stores the initial-state
+    program (compiled in a worker thread) and the time-step chunk program, and its results are
+    those of the plain compiled programs."""
+    from beamjax._config import program_store
+    from beamjax.io.programs import ProgramStore
+
+    scene, results, _ = run
+    with program_store(ProgramStore(tmp_path)):
+        again = beamjax.solve(scene)
+    assert len(list(tmp_path.glob("*.jaxprog"))) == 2
+    assert again.keys() == results.keys()
+    for key in results.keys():
+        np.testing.assert_allclose(again[key], results[key], rtol=1e-13, atol=1e-13, err_msg=key)
+
+
 def test_file_equals_results_and_layout(run):
     _, results, path = run
     back = read_results(path)

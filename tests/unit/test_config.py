@@ -1,8 +1,11 @@
-"""beamjax/_config.py: float64 by default, and the solver programs' XLA options."""
+"""beamjax/_config.py: float64 by default, the solver programs' XLA options and their exported
+(ahead-of-time) form."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import beamjax  # noqa: F401
 from beamjax import _config
@@ -41,3 +44,90 @@ def test_solver_jit_takes_the_jit_and_its_keywords():
     assert float(f(jnp.asarray(2.0), 3)) == 6.0
     assert float(jax.jit(lambda x: f(x, 4))(jnp.asarray(2.0))) == 8.0
     assert float(jax.grad(lambda x: f(x, 5))(1.0)) == 5.0
+
+
+# ----------------------------------------------------------------------------------------------
+# exported programs (program_store)
+# ----------------------------------------------------------------------------------------------
+
+
+class _Params(eqx.Module):
+    scale: jax.Array
+    power: int = eqx.field(static=True)
+
+
+def _iterate(params, x, n):
+    """A program with a static field, a static int and a loop: x -> (scale x)^power, n times."""
+    y = jax.lax.fori_loop(0, n, lambda i, y: jnp.tanh(params.scale * y) ** params.power, x)
+    return {"y": y, "power": params.power}
+
+
+_exported = _config.solver_jit(_iterate, export=True)
+
+
+def _traces(fn, *args):
+    """``fn(*args)`` and the names of the functions JAX traced for it."""
+    names = []
+
+    def listener(event, duration, **kwargs):
+        if event == "/jax/core/compile/jaxpr_trace_duration":
+            names.append(kwargs.get("fun_name"))
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        out = fn(*args)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    return out, names
+
+
+def test_exported_programs_are_stored_reused_and_keyed_by_structure(tmp_path):
+    """Inside `program_store`, a program is exported once per structure (static fields and ints,
+    shapes, dtypes), stored, and later loaded by a new store without tracing; its results equal
+    the compiled function's; a damaged file is exported again; outside the block nothing is
+    stored."""
+    from beamjax.io.programs import ProgramStore
+
+    p, x = _Params(jnp.asarray(1.3), 3), jnp.linspace(-1.0, 1.0, 4)
+    expected = jax.jit(_iterate, static_argnums=2)(p, x, 5)
+    _exported(p, x, 5)
+    assert not tmp_path.exists() or not list(tmp_path.iterdir())
+    with _config.program_store(ProgramStore(tmp_path)):
+        out, names = _traces(_exported, p, x, 5)
+    assert "flat" in names and len(list(tmp_path.glob("*.jaxprog"))) == 1
+    np.testing.assert_array_equal(out["y"], expected["y"])
+    assert out["power"] == 3 and isinstance(out["power"], int)
+    # a new store on the same files: loaded, not traced, the same answer for new values
+    with _config.program_store(ProgramStore(tmp_path)):
+        out, names = _traces(_exported, _Params(jnp.asarray(0.7), 3), x + 0.5, 5)
+        assert "flat" not in names and "_iterate" not in names
+        np.testing.assert_array_equal(out["y"], jax.jit(_iterate, static_argnums=2)(
+            _Params(jnp.asarray(0.7), 3), x + 0.5, 5)["y"])
+        # another static field, static int or shape: another program
+        _exported(_Params(jnp.asarray(0.7), 2), x, 5)
+        _exported(p, x, 6)
+        _exported(p, jnp.zeros(3), 5)
+    files = sorted(tmp_path.glob("*.jaxprog"))
+    assert len(files) == 4
+    for f in files:
+        f.write_bytes(b"damaged")
+    with _config.program_store(ProgramStore(tmp_path)):
+        out, names = _traces(_exported, p, x, 5)
+    assert "flat" in names
+    np.testing.assert_array_equal(out["y"], expected["y"])
+
+
+def test_export_needs_a_module_level_function_and_picklable_arguments(tmp_path):
+    from beamjax.io.programs import ProgramStore
+
+    with pytest.raises(ValueError, match="module-level function"):
+        _config.solver_jit(lambda x: x, export=True)
+    # a static argument that cannot be pickled (a lambda): the plain compiled path, nothing stored
+    f = _config.solver_jit(_apply, export=True)
+    with _config.program_store(ProgramStore(tmp_path)):
+        np.testing.assert_allclose(f(lambda x: 2 * x, jnp.ones(3)), 2 * np.ones(3))
+    assert not list(tmp_path.glob("*.jaxprog"))
+
+
+def _apply(fn, x):
+    return fn(x)
