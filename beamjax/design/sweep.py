@@ -28,7 +28,13 @@ from ..api import solve
 from ..scene import Scene, SceneError
 from .gradients import set_many
 
-__all__ = ["sweep", "Sweeper", "SweepResult", "grid"]
+__all__ = ["CPU_VECTOR_BATCH", "sweep", "Sweeper", "SweepResult", "grid"]
+
+# designs a CPU device solves together (Sweeper's vector_batch): on the 2-core development
+# machine (1 MB L2 per core) 64 and 256 designs of the 2 x 8-element steel double pendulum run
+# 1.13-1.17 times more designs per second in groups of 16 than vectorised whole, and smaller
+# groups wait less for their slowest design (docs/performance.md, "Against a C++ peer")
+CPU_VECTOR_BATCH = 16
 
 
 class SweepResult(eqx.Module):
@@ -91,9 +97,15 @@ class Sweeper:
             design, so every batch reuses one compiled program.
         devices: optional list of devices (default: every device, of every process after
             ``jax.distributed.initialize``).
+        vector_batch: designs each device solves together (vectorised, their Newton loops in
+            lockstep); a device's share of a batch runs as a sequence of such groups
+            (``jax.lax.map(..., batch_size=vector_batch)``). Default `CPU_VECTOR_BATCH` on CPU
+            devices, where larger groups leave the caches and run slower per design, and the
+            whole share elsewhere; None: the whole share.
     """
 
-    def __init__(self, scene: Scene, paths, batch_size: Optional[int] = None, devices=None):
+    def __init__(self, scene: Scene, paths, batch_size: Optional[int] = None, devices=None,
+                 vector_batch: Optional[int] | str = "auto"):
         self.scene, self.paths = scene, list(paths)
         for p in self.paths:
             scene.get(p)
@@ -101,17 +113,29 @@ class Sweeper:
             raise ValueError(f"batch_size = {batch_size!r}: need an integer >= 1")
         self.batch_size = batch_size
         self.devices = list(jax.devices() if devices is None else devices)
+        if vector_batch == "auto":
+            vector_batch = CPU_VECTOR_BATCH if all(d.platform == "cpu" for d in self.devices) else None
+        if vector_batch is not None and (isinstance(vector_batch, bool) or not isinstance(vector_batch, int)
+                                         or vector_batch < 1):
+            raise ValueError(f"vector_batch = {vector_batch!r}: need an integer >= 1, None or 'auto'")
+        self.vector_batch = vector_batch
         mesh = jax.sharding.Mesh(np.asarray(self.devices), ("design",))
         self.sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("design"))
 
         def one(v):
             return solve(set_many(scene, v), throw=False).data
 
+        def share(v):  # one device's designs: groups of vector_batch, one after the other
+            n = next(iter(v.values())).shape[0]
+            if vector_batch is None or vector_batch >= n:
+                return jax.vmap(one)(v)
+            return jax.lax.map(one, v, batch_size=vector_batch)
+
         # shard_map, not a sharded vmap: each device iterates its own designs' Newton loops to
         # their own end (a vmapped while loop sharded by the partitioner runs until every design
         # of the whole batch has converged, with an all-reduce of its predicate per iteration)
         spec = jax.sharding.PartitionSpec("design")
-        self._batched = solver_jit(jax.shard_map(jax.vmap(one), mesh=mesh, in_specs=spec, out_specs=spec,
+        self._batched = solver_jit(jax.shard_map(share, mesh=mesh, in_specs=spec, out_specs=spec,
                                                  check_vma=False),
                                    jax.jit, in_shardings=self.sharding, out_shardings=self.sharding)
 
@@ -144,14 +168,15 @@ class Sweeper:
 
 
 def sweep(scene: Scene, values: Mapping[str, np.ndarray], batch_size: Optional[int] = None,
-          devices=None) -> SweepResult:
+          devices=None, vector_batch: Optional[int] | str = "auto") -> SweepResult:
     """Solve ``scene`` for many designs at once: ``jax.vmap`` over the designs, the batch sharded
     over ``devices`` (default: every device, of every process after ``jax.distributed``).
 
     Args:
         scene: the scene; every design is ``scene`` with ``values[path][i]`` set for every path.
         values: path -> (B, ...) the designs (see :func:`grid` for outer products).
-        batch_size, devices: see :class:`Sweeper` (which compiles once for repeated sweeps).
+        batch_size, devices, vector_batch: see :class:`Sweeper` (which compiles once for repeated
+            sweeps).
 
     Returns:
         :class:`SweepResult` (numpy arrays). A design whose solve fails keeps its partial results
@@ -159,4 +184,4 @@ def sweep(scene: Scene, values: Mapping[str, np.ndarray], batch_size: Optional[i
     """
     if not values:
         _design_values(scene, values)  # raises the error that names `values`
-    return Sweeper(scene, list(values), batch_size, devices)(values)
+    return Sweeper(scene, list(values), batch_size, devices, vector_batch)(values)

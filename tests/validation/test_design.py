@@ -187,6 +187,10 @@ assert abs(w[-1] - one) < 1e-12 * abs(one), (w[-1], one)
 # the 2-node element with one-point integration, N = 4: PL^3/3EI (1 - 1/4N^2) + PL/GA, exactly
 lin = P * 8 / (3 * 2e4) * (1 - 1 / 64) + P * 2 / 1e6
 assert np.all(np.abs(w / lin - 1) < 5e-5), w / lin
+# each device's 4 designs in groups of 3 (lax.map: a group of 3, then the remaining one)
+grouped = sweep(scene, {"loads.0.value": np.stack([0 * P, 0 * P, P], 1)}, vector_batch=3)
+for k, v in out.data.items():
+    assert np.array_equal(grouped.data[k], v), k
 print("SWEEP-OK", out.devices, w.tolist())
 """
 
@@ -195,7 +199,8 @@ def test_sweep_sharded_over_two_cpu_devices():
     """A sweep of 7 designs sharded over 2 CPU devices (a subprocess with
     --xla_force_host_platform_device_count=2; 7 is padded to 8) equals single solves, and the
     small-load tips follow the discrete closed form PL³/3EI (1 − 1/4N²) + PL/GA of the
-    one-point-integrated 2-node element (N = 4 elements)."""
+    one-point-integrated 2-node element (N = 4 elements); solving each device's designs in
+    groups (``vector_batch``) gives the same arrays."""
     import os
     import subprocess
     import sys
@@ -220,6 +225,8 @@ def test_value_and_grad_and_bad_inputs(cas):
         value_and_grad(scene, lambda r: 0.0, ["laminates.nope.angles"])
     with pytest.raises(SceneError, match="laminates.plus.angles"):
         sweep(scene, {"laminates.plus.angles": np.zeros((3, 5))})
+    with pytest.raises(ValueError, match="vector_batch = 0"):
+        sweep(scene, {"laminates.plus.angles": np.zeros((3, 4))}, vector_batch=0)
     with pytest.raises(ValueError, match="start"):
         optimize(scene, lambda r: 0.0, {"theta": (0, 1)}, design=lambda x: {})
 
