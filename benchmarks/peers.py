@@ -182,7 +182,7 @@ def batch(args):
     from beamjax.scene import load_scene
     from exudyn_pendulum import build_and_run
 
-    out = {"n": args.batch_n, "devices": jax.device_count(), "rows": []}
+    out = {"n": args.batch_n, "devices": jax.device_count(), "t_end": args.t_end, "rows": []}
     n_max = max(args.batches)
     E_all = E_STEEL * np.linspace(0.5, 2.0, n_max)
     # Exudyn, serial
@@ -270,7 +270,8 @@ def main():
                           "load_average_start": load_average(), "jax": jax.__version__,
                           "exudyn": __import__("exudyn").__version__},
               "settings": vars(args)}
-    batch_key = f"batch_{jax.device_count()}_devices"
+    # the 1 s runs are the comparison's; other lengths (the batch table) are kept beside them
+    batch_key = f"batch_{jax.device_count()}_devices" + ("" if args.t_end == 1.0 else f"_{args.t_end:g}s")
     if OUT.exists():  # keep the parts not rerun, and the batches run on another number of devices
         old = json.loads(OUT.read_text())
         result.update({k: v for k, v in old.items() if k.startswith("batch_") and k != batch_key})
@@ -319,7 +320,7 @@ def ratios(result):
         for m in ("modified", "full"):
             rows = [row for row in b["rows"] if row["newton"] == m]
             top = max(rows, key=lambda row: row["batch"])
-            rate, key = top["designs_per_s"], f"batch{top['batch']}_{m}_{b['devices']}_devices"
+            rate, key = top["designs_per_s"], f"batch{top['batch']}_{m}_{name[len('batch_'):]}"
             r[f"{key}_over_exudyn_2d_loop"] = rate / b["exudyn_2d_loop_designs_per_s"]
             r[f"{key}_over_beamjax_loop"] = rate / b[f"beamjax_loop_{m}_designs_per_s"]
     st = result.get("statics")
