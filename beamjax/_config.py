@@ -124,9 +124,11 @@ class _Program:
         return cls(exported, jax.tree_util.tree_structure(template), out_static)
 
 
-def _exported_call(fn, store, args, kwargs):
+def _exported_call(fn, store, programs, args, kwargs):
     """``fn(*args, **kwargs)`` through the artifact in ``store`` (exported and stored on a miss);
-    ``NotImplemented`` when the arguments cannot be keyed or the program cannot be exported."""
+    ``programs`` (key -> `_Program`) keeps the programs loaded in this process, so that repeated
+    calls reuse their compiled wrapper. ``NotImplemented`` when the arguments cannot be keyed or
+    the program cannot be exported."""
     dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
     leaves, in_tree = jax.tree_util.tree_flatten(dynamic)
     try:
@@ -135,8 +137,7 @@ def _exported_call(fn, store, args, kwargs):
                              + _environment_key()).hexdigest()
     except (pickle.PicklingError, TypeError, AttributeError):
         return NotImplemented
-    memo = getattr(store, "programs", None)  # a store may keep the programs it loaded in memory
-    program = memo.get(key) if memo is not None else None
+    program = programs.get(key)
     if program is None:
         blob = store.get(key)
         if blob is not None:
@@ -162,8 +163,7 @@ def _exported_call(fn, store, args, kwargs):
                 store.put(key, program.to_bytes())
             except Exception:  # e.g. a host callback, which jax.export refuses
                 return NotImplemented
-        if memo is not None:
-            memo[key] = program
+        programs[key] = program
     return program(leaves)
 
 
@@ -180,6 +180,7 @@ def solver_jit(fn, jit=eqx.filter_jit, export=False, **jit_kwargs):
     if export and (getattr(fn, "__closure__", None) or "<locals>" in fn.__qualname__):
         raise ValueError(f"solver_jit(export=True) needs a module-level function, got {fn.__qualname__}")
     nested = jit(fn, **jit_kwargs)
+    programs = {}  # exported programs loaded by this process
 
     @functools.cache
     def top_level():
@@ -192,7 +193,7 @@ def solver_jit(fn, jit=eqx.filter_jit, export=False, **jit_kwargs):
             return nested(*args, **kwargs)
         store = _PROGRAM_STORE.get() if export else None
         if store is not None:
-            out = _exported_call(fn, store, args, kwargs)
+            out = _exported_call(fn, store, programs, args, kwargs)
             if out is not NotImplemented:
                 return out
         return top_level()(*args, **kwargs)

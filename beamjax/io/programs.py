@@ -14,7 +14,7 @@ __all__ = ["ProgramStore"]
 
 
 class ProgramStore:
-    """Artifacts in ``directory/<key>.jaxprog``; the programs loaded are kept in ``programs``.
+    """Artifacts in ``directory/<key>.jaxprog``.
 
     Reading or writing errors are not raised: a missing, unreadable or unwritable file is a
     miss, and the program is traced and compiled as without a store. Files are written whole
@@ -23,7 +23,6 @@ class ProgramStore:
 
     def __init__(self, directory):
         self.directory = os.fspath(directory)
-        self.programs = {}
 
     def _path(self, key: str) -> str:
         return os.path.join(self.directory, f"{key}.jaxprog")

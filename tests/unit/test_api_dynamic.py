@@ -6,6 +6,8 @@ Compiles: one transient program (the two-link scene below; every dynamic test re
 changed with ``Scene.set`` do not recompile), and the modal programs of two small beams.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -194,7 +196,9 @@ def test_failure_keeps_the_finished_steps_in_the_file(tmp_path, capsys, monkeypa
     monkeypatch.setattr(cli, "load_scene", lambda p: failing)
     assert cli.main(["run", "scene.toml", "-o", str(tmp_path / "cli.h5")]) == 1
     captured = capsys.readouterr()
-    assert captured.err.startswith("beamjax run: solver failure: the time step after t = 0.01")
+    # after the progress lines of a run that took over a second (here: one that compiles)
+    err = [line for line in captured.err.splitlines() if not re.match(r"t = \S+ of \S+ \(", line)]
+    assert err[0].startswith("beamjax run: solver failure: the time step after t = 0.01")
     assert "solve: failed" in captured.out and "Traceback" not in captured.err
 
 

@@ -97,22 +97,24 @@ def test_exported_programs_are_stored_reused_and_keyed_by_structure(tmp_path):
     assert "flat" in names and len(list(tmp_path.glob("*.jaxprog"))) == 1
     np.testing.assert_array_equal(out["y"], expected["y"])
     assert out["power"] == 3 and isinstance(out["power"], int)
-    # a new store on the same files: loaded, not traced, the same answer for new values
+    # the same program in a new process (a new solver_jit: nothing loaded yet) reads the file:
+    # not traced, the same answer for new values
+    again = _config.solver_jit(_iterate, export=True)
     with _config.program_store(ProgramStore(tmp_path)):
-        out, names = _traces(_exported, _Params(jnp.asarray(0.7), 3), x + 0.5, 5)
+        out, names = _traces(again, _Params(jnp.asarray(0.7), 3), x + 0.5, 5)
         assert "flat" not in names and "_iterate" not in names
         np.testing.assert_array_equal(out["y"], jax.jit(_iterate, static_argnums=2)(
             _Params(jnp.asarray(0.7), 3), x + 0.5, 5)["y"])
         # another static field, static int or shape: another program
-        _exported(_Params(jnp.asarray(0.7), 2), x, 5)
-        _exported(p, x, 6)
-        _exported(p, jnp.zeros(3), 5)
+        again(_Params(jnp.asarray(0.7), 2), x, 5)
+        again(p, x, 6)
+        again(p, jnp.zeros(3), 5)
     files = sorted(tmp_path.glob("*.jaxprog"))
     assert len(files) == 4
     for f in files:
         f.write_bytes(b"damaged")
     with _config.program_store(ProgramStore(tmp_path)):
-        out, names = _traces(_exported, p, x, 5)
+        out, names = _traces(_config.solver_jit(_iterate, export=True), p, x, 5)
     assert "flat" in names
     np.testing.assert_array_equal(out["y"], expected["y"])
 
