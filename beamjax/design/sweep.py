@@ -97,11 +97,12 @@ class Sweeper:
             design, so every batch reuses one compiled program.
         devices: optional list of devices (default: every device, of every process after
             ``jax.distributed.initialize``).
-        vector_batch: designs each device solves together (vectorised, their Newton loops in
-            lockstep); a device's share of a batch runs as a sequence of such groups
-            (``jax.lax.map(..., batch_size=vector_batch)``). Default `CPU_VECTOR_BATCH` on CPU
-            devices, where larger groups leave the caches and run slower per design, and the
-            whole share elsewhere; None: the whole share.
+        vector_batch: at most this many designs each device solves together (vectorised, their
+            Newton loops in lockstep); a device's share of a batch runs as a sequence of equal
+            groups (``jax.lax.map``; the share is padded with copies of the first design to a
+            whole number of groups). Default `CPU_VECTOR_BATCH` on CPU devices, where larger
+            groups leave the caches and run slower per design, and the whole share elsewhere;
+            None: the whole share.
     """
 
     def __init__(self, scene: Scene, paths, batch_size: Optional[int] = None, devices=None,
@@ -125,11 +126,10 @@ class Sweeper:
         def one(v):
             return solve(set_many(scene, v), throw=False).data
 
-        def share(v):  # one device's designs: groups of vector_batch, one after the other
+        def share(v):  # one device's designs (a multiple of its group size): group after group
             n = next(iter(v.values())).shape[0]
-            if vector_batch is None or vector_batch >= n:
-                return jax.vmap(one)(v)
-            return jax.lax.map(one, v, batch_size=vector_batch)
+            g = _group_size(n, vector_batch)
+            return jax.vmap(one)(v) if g == n else jax.lax.map(one, v, batch_size=g)
 
         # shard_map, not a sharded vmap: each device iterates its own designs' Newton loops to
         # their own end (a vmapped while loop sharded by the partitioner runs until every design
@@ -145,7 +145,8 @@ class Sweeper:
             raise ValueError(f"values: this sweeper sweeps {self.paths}; got {list(values)}")
         vals, n = _design_values(self.scene, values)
         n_dev = len(self.devices)
-        bs = n_dev * math.ceil(min(self.batch_size or n, n) / n_dev)
+        share = math.ceil(min(self.batch_size or n, n) / n_dev)
+        bs = n_dev * _group_size(share, self.vector_batch) * math.ceil(share / (self.vector_batch or share))
         pieces = []
         for start in range(0, n, bs):
             chunk = {p: v[start:start + bs] for p, v in vals.items()}
@@ -165,6 +166,14 @@ class Sweeper:
         data = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
         return SweepResult(values=vals, data=data, analysis=self.scene.analysis_kind, devices=n_dev,
                            seconds=time.perf_counter() - t0)
+
+
+def _group_size(share: int, vector_batch: Optional[int]) -> int:
+    """Designs per group of a device's ``share``: as equal as possible, at most ``vector_batch``
+    (the share is padded to a whole number of groups, so one compiled group body serves all)."""
+    if vector_batch is None or vector_batch >= share:
+        return share
+    return math.ceil(share / math.ceil(share / vector_batch))
 
 
 def sweep(scene: Scene, values: Mapping[str, np.ndarray], batch_size: Optional[int] = None,

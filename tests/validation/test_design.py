@@ -187,7 +187,7 @@ assert abs(w[-1] - one) < 1e-12 * abs(one), (w[-1], one)
 # the 2-node element with one-point integration, N = 4: PL^3/3EI (1 - 1/4N^2) + PL/GA, exactly
 lin = P * 8 / (3 * 2e4) * (1 - 1 / 64) + P * 2 / 1e6
 assert np.all(np.abs(w / lin - 1) < 5e-5), w / lin
-# each device's 4 designs in groups of 3 (lax.map: a group of 3, then the remaining one)
+# each device's 4 designs in groups of at most 3: two groups of 2, one after the other
 grouped = sweep(scene, {"loads.0.value": np.stack([0 * P, 0 * P, P], 1)}, vector_batch=3)
 for k, v in out.data.items():
     assert np.array_equal(grouped.data[k], v), k
