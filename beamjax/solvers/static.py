@@ -24,6 +24,7 @@ every later solve of a model of the same structure.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Callable, Optional
 
@@ -304,6 +305,8 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
         `StaticSolution` (status "failed" with the converged steps kept if a step fails after
         ``max_cuts`` step cuts).
     """
+    # settings that run the same chunks share one compiled program
+    settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.steps))
     k = stiffness_scale(model)
     s = initial_path_state(model, settings)
     ts, qs, its, nfs, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0], [0.0], \

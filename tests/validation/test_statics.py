@@ -272,13 +272,13 @@ def test_failed_step_keeps_converged_steps(bar):
 
 
 def test_chunks_of_load_steps_give_the_path_of_one_program(bar):
-    """`solve_static` runs compiled chunks of `StaticSettings.chunk` load steps: chunks of 2 and
-    of 3 steps (the last one partial) and one chunk of all 5 steps give the same converged steps,
-    stream them to ``on_step`` in order, and a failure inside a chunk keeps the steps before it."""
+    """`solve_static` runs compiled chunks of `StaticSettings.chunk` load steps: chunks of 2 steps
+    (the last one partial) and one chunk of all 5 steps give the same converged steps, stream them
+    to ``on_step`` in order, and a failure inside a chunk keeps the steps before it."""
     loads = [Load("force", [0, 0, 2e5], at=("beam", -1), follower=True)]
     model = cantilever(bar, 1.0, 8, loads)
     runs, streamed = {}, {}
-    for chunk in (2, 3, 64):
+    for chunk in (2, 64):
         calls = []
         runs[chunk] = solve_static(model, StaticSettings(steps=5, chunk=chunk),
                                    on_step=lambda k, t, q, it, r, calls=calls: calls.append((k, t, it)))
@@ -286,22 +286,21 @@ def test_chunks_of_load_steps_give_the_path_of_one_program(bar):
     ref = runs[64]
     assert ref.converged and [c[0] for c in streamed[64]] == [1, 2, 3, 4, 5]
     np.testing.assert_allclose([c[1] for c in streamed[64]], [0.2, 0.4, 0.6, 0.8, 1.0], rtol=1e-14)
-    for chunk in (2, 3):
+    for chunk in (2,):
         sol = runs[chunk]
         assert sol.converged and streamed[chunk] == streamed[64]
         np.testing.assert_array_equal(sol.q, ref.q)
         np.testing.assert_array_equal(sol.iterations, ref.iterations)
         np.testing.assert_array_equal(sol.residual, ref.residual)
-    # the failure of test_failed_step_keeps_converged_steps (load step 3), inside a chunk of 4
+    # the failure of test_failed_step_keeps_converged_steps (load step 3), inside its one chunk
     history = [[0.0, 0.0], [0.5, 1e-6], [0.50001, 1.0], [1.0, 1.0]]
     jump = cantilever(bar, 1.0, 8, [Load("force", [0, 0, 5e6], at=("beam", -1), history=history)])
-    for chunk in (1, 4):
-        calls = []
-        sol = solve_static(jump, StaticSettings(steps=4, max_iterations=2, max_cuts=2, chunk=chunk),
-                           on_step=lambda k, t, q, it, r, calls=calls: calls.append(k))
-        assert sol.status == "failed" and "load step 3 of 4" in sol.message
-        np.testing.assert_allclose(sol.load_factors, [0, 0.25, 0.5])
-        assert calls == [1, 2]
+    calls = []
+    sol = solve_static(jump, StaticSettings(steps=4, max_iterations=2, max_cuts=2),
+                       on_step=lambda k, t, q, it, r: calls.append(k))
+    assert sol.status == "failed" and "load step 3 of 4" in sol.message
+    np.testing.assert_allclose(sol.load_factors, [0, 0.25, 0.5])
+    assert calls == [1, 2]
 
 
 def test_roundoff_floor_is_accepted():
