@@ -81,9 +81,23 @@ def section(E=2.1e11, nu=NU, b=WIDTH, h=HEIGHT, rho=DENSITY, shear_factor=1.0):
             "rhoIz": rho * Iz, "rhoJ": rho * J}
 
 
+def quiet_settings(sparse=True):
+    """Exudyn settings with no solution, restart or solver-information files, no statistics or
+    timing output, one thread, and Eigen's sparse LU (``sparse``) or Exudyn's dense LU."""
+    s = exu.SimulationSettings()
+    s.solution.file.write = False
+    s.solution.restart.write = False
+    s.solution.solverInformationFileName = ""
+    s.parallel.numberOfThreads = 1
+    s.show.statistics = False
+    s.show.computationTime = False
+    s.linearSolver.solverType = exu.LinearSolverType.EigenSparse if sparse else exu.LinearSolverType.EXUdense
+    return s
+
+
 def _settings(n_steps, t_end, dt, rho_inf, tolerance, absolute_tolerance, record_every,
               modified_newton, sparse):
-    s = exu.SimulationSettings()
+    s = quiet_settings(sparse)
     ti = s.timeIntegration
     ti.solverType = exu.DynamicSolverType.GeneralizedAlpha
     ti.numberOfSteps = n_steps
@@ -98,15 +112,8 @@ def _settings(n_steps, t_end, dt, rho_inf, tolerance, absolute_tolerance, record
     ti.newton.relativeTolerance = tolerance
     ti.newton.absoluteTolerance = absolute_tolerance
     ti.newton.useModifiedNewton = modified_newton
-    s.solution.file.write = False
     s.solution.file.writeInitialValues = True  # also makes the sensors store t = 0
-    s.solution.restart.write = False
     s.solution.sensors.writePeriod = record_every * dt
-    s.solution.solverInformationFileName = ""
-    s.parallel.numberOfThreads = 1
-    s.show.statistics = False
-    s.show.computationTime = False
-    s.linearSolver.solverType = exu.LinearSolverType.EigenSparse if sparse else exu.LinearSolverType.EXUdense
     return s
 
 

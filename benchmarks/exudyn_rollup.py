@@ -30,11 +30,11 @@ import numpy as np
 
 import exudyn as exu
 import exudyn.itemInterface as ei
-from exudyn_pendulum import LENGTH, section
+from exudyn_pendulum import LENGTH, quiet_settings, section
 
 
 def _settings(load_steps, tolerance, absolute_tolerance, max_iterations):
-    s = exu.SimulationSettings()
+    s = quiet_settings()
     st = s.staticSolver
     st.numberOfLoadSteps = load_steps
     st.loadStepGeometric = False
@@ -45,13 +45,6 @@ def _settings(load_steps, tolerance, absolute_tolerance, max_iterations):
     st.newton.relativeTolerance = tolerance
     st.newton.absoluteTolerance = absolute_tolerance
     st.newton.maxIterations = max_iterations
-    s.solution.file.write = False
-    s.solution.restart.write = False
-    s.solution.solverInformationFileName = ""
-    s.parallel.numberOfThreads = 1
-    s.show.statistics = False
-    s.show.computationTime = False
-    s.linearSolver.solverType = exu.LinearSolverType.EigenSparse
     return s
 
 

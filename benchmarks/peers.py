@@ -58,15 +58,19 @@ sys.path.insert(0, str(HERE))
 E_STEEL = 2.1e11
 
 
+def _steel_bar(E=E_STEEL):
+    """The material and section tables of the peer problems: steel, solid 10 mm wide, 4 mm high."""
+    return {"materials": {"steel": {"kind": "isotropic", "E": E, "nu": 0.3, "density": 7850.0}},
+            "sections": {"bar": {"shape": "rectangle", "width": 0.010, "height": 0.004, "material": "steel"}}}
+
+
 def scene_dict(n, E=E_STEEL, newton="modified", t_end=1.0, dt=1e-3, rho_inf=0.8, tolerance=1e-6):
     """The pendulum as a beamjax scene (SI units)."""
-    bar = {"shape": "rectangle", "width": 0.010, "height": 0.004, "material": "steel"}
     beams = [{"name": f"link{k + 1}", "points": [[k, 0, 0], [k + 1, 0, 0]], "elements": n,
               "section": "bar", "e2": [0, 1, 0]} for k in range(2)]
     return {
         "title": "flexible steel double pendulum",
-        "materials": {"steel": {"kind": "isotropic", "E": E, "nu": 0.3, "density": 7850.0}},
-        "sections": {"bar": bar},
+        **_steel_bar(E),
         "beams": beams,
         "joints": [{"kind": "hinge", "a": "ground", "b": "link1:start", "axis": [0, 1, 0]},
                    {"kind": "hinge", "a": "link1:end", "b": "link2:start", "axis": [0, 1, 0]}],
@@ -131,8 +135,7 @@ def rollup_scene(n, steps):
     moment = 2.0 * np.pi * section()["EIy"]  # L = 1 m
     return {
         "title": "steel cantilever rolled up into a circle",
-        "materials": {"steel": {"kind": "isotropic", "E": E_STEEL, "nu": 0.3, "density": 7850.0}},
-        "sections": {"bar": {"shape": "rectangle", "width": 0.010, "height": 0.004, "material": "steel"}},
+        **_steel_bar(),
         "beams": [{"name": "beam", "points": [[0, 0, 0], [1, 0, 0]], "elements": n, "section": "bar",
                    "e2": [0, 1, 0]}],
         "supports": [{"at": "beam:start", "fix": "all"}],

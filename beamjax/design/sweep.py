@@ -126,9 +126,9 @@ class Sweeper:
         def one(v):
             return solve(set_many(scene, v), throw=False).data
 
-        def share(v):  # one device's designs (a multiple of its group size): group after group
+        def share(v):  # one device's designs (a whole number of groups): group after group
             n = next(iter(v.values())).shape[0]
-            g = _group_size(n, vector_batch)
+            g, _ = _groups(n, vector_batch)
             return jax.vmap(one)(v) if g == n else jax.lax.map(one, v, batch_size=g)
 
         # shard_map, not a sharded vmap: each device iterates its own designs' Newton loops to
@@ -145,8 +145,8 @@ class Sweeper:
             raise ValueError(f"values: this sweeper sweeps {self.paths}; got {list(values)}")
         vals, n = _design_values(self.scene, values)
         n_dev = len(self.devices)
-        share = math.ceil(min(self.batch_size or n, n) / n_dev)
-        bs = n_dev * _group_size(share, self.vector_batch) * math.ceil(share / (self.vector_batch or share))
+        g, n_groups = _groups(math.ceil(min(self.batch_size or n, n) / n_dev), self.vector_batch)
+        bs = n_dev * g * n_groups
         pieces = []
         for start in range(0, n, bs):
             chunk = {p: v[start:start + bs] for p, v in vals.items()}
@@ -168,12 +168,12 @@ class Sweeper:
                            seconds=time.perf_counter() - t0)
 
 
-def _group_size(share: int, vector_batch: Optional[int]) -> int:
-    """Designs per group of a device's ``share``: as equal as possible, at most ``vector_batch``
-    (the share is padded to a whole number of groups, so one compiled group body serves all)."""
-    if vector_batch is None or vector_batch >= share:
-        return share
-    return math.ceil(share / math.ceil(share / vector_batch))
+def _groups(share: int, vector_batch: Optional[int]) -> tuple[int, int]:
+    """``(designs per group, groups)`` of a device's ``share``: the fewest groups of at most
+    ``vector_batch`` designs, as equal as possible (the share is padded to ``groups x size``, so
+    one compiled group body serves all; a padded share gives the same groups again)."""
+    n_groups = 1 if vector_batch is None else math.ceil(share / vector_batch)
+    return math.ceil(share / n_groups), n_groups
 
 
 def sweep(scene: Scene, values: Mapping[str, np.ndarray], batch_size: Optional[int] = None,
