@@ -25,6 +25,7 @@ that a failed or interrupted run keeps every step it finished. A solver failure 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from typing import Callable, Optional
@@ -45,7 +46,7 @@ from .solvers import dynamic as _dynamic
 from .solvers import static as _static
 from .solvers.modal import modal_analysis
 
-__all__ = ["solve", "SolverError", "is_traced"]
+__all__ = ["solve", "Progress", "SolverError", "is_traced", "RESUME_MAY_CHANGE"]
 
 
 
@@ -83,14 +84,61 @@ def _compile_timer():
         total[0] = covered
 
 
-class _Sink:
-    """The results file of a solve, or nothing (``output=None``)."""
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """What a running solve reports to ``solve(..., progress=callback)``: ``callback(p)``.
 
-    def __init__(self, output, attrs):
-        self.output, self.attrs, self.writer = output, attrs, None
+    Attributes:
+        analysis: "static", "dynamic" or "modal".
+        phase: "compiling" (once, before the first step: the solver programs are traced and
+            compiled, or loaded from a program store) or "running" (after each static load step,
+            and after each compiled chunk of time steps).
+        done: load steps or time steps finished (those of a resumed run included).
+        total: load steps or time steps of the whole run.
+        t: load factor (statics) or time (dynamics) reached.
+        t_end: 1 (statics) or the end time (dynamics).
+        iterations: Newton iterations of this run so far (a resumed run: since it resumed).
+        steps: load or time steps of this run so far (``iterations / steps`` per step).
+        residual: relative residual of the last step (NaN when there is none).
+        elapsed: wall seconds since the solve started.
+    """
+
+    analysis: str
+    phase: str
+    done: int = 0
+    total: int = 0
+    t: float = 0.0
+    t_end: float = 1.0
+    iterations: int = 0
+    steps: int = 0
+    residual: float = math.nan
+    elapsed: float = 0.0
+
+
+class _Reporter:
+    """Sends `Progress` events to the user's callback (or nowhere)."""
+
+    def __init__(self, callback, analysis: str, start: float):
+        self.callback, self.analysis, self.start = callback, analysis, start
+        self.iterations = self.steps = 0
+
+    def __call__(self, phase: str, **fields) -> None:
+        if self.callback is not None:
+            self.callback(Progress(self.analysis, phase, iterations=self.iterations, steps=self.steps,
+                                   elapsed=time.perf_counter() - self.start, **fields))
+
+
+class _Sink:
+    """The results file of a solve, or nothing (``output=None``); with ``resume`` the file of an
+    earlier, stopped run of the same scene, continued from its restart."""
+
+    def __init__(self, output, attrs, resume: bool = False):
+        self.output, self.attrs, self.writer, self.restart = output, attrs, None, None
+        if resume:
+            self.writer, self.restart = ResultsWriter.resume(output, attrs)
 
     def open(self, static: dict) -> None:
-        if self.output is not None:
+        if self.output is not None and self.writer is None:
             self.writer = ResultsWriter(self.output, static, self.attrs)
 
     def extend(self, block: dict) -> None:
@@ -101,6 +149,14 @@ class _Sink:
         if self.writer is not None and arrays:
             self.writer.add(arrays)
 
+    def checkpoint(self, restart: dict) -> None:
+        if self.writer is not None:
+            self.writer.checkpoint(restart)
+
+    def steps(self) -> dict:
+        """Every dataset of the file (a resumed run returns the steps of both runs)."""
+        return self.writer.datasets()
+
     def close(self, status, message, **attrs) -> None:
         if self.writer is not None:
             self.writer.close(status, message, **attrs)
@@ -110,24 +166,36 @@ def _as_block(step: dict) -> dict:
     return {k: np.asarray(v)[None] for k, v in step.items()}
 
 
-def _solve_static(scene, model, sink, progress):
+def _solve_static(scene, model, sink, report, stop):
+    settings = scene.static_settings()
     recorder = StaticRecorder(model, beams=scene.output_beams, every=scene.output_every)
-    steps = [recorder.reference_step()]
-    sink.open(recorder.static_arrays())
-    sink.extend(_as_block(steps[0]))
+    if sink.restart is None:
+        steps = [recorder.reference_step(joint_forces=_no_joint_forces(model))]
+        sink.open(recorder.static_arrays())
+        sink.extend(_as_block(steps[0]))
+    else:
+        steps = []
+    stored = [sink.restart["stored"] if sink.restart is not None else 1]
 
-    def on_step(k, load_factor, q, iterations, residual):
-        step = recorder.step(k, load_factor, q, iterations, residual)
+    def on_step(k, load_factor, q, iterations, residual, joint_forces):
+        step = recorder.step(k, load_factor, q, iterations, residual, joint_forces)
         if step is not None:
             steps.append(step)
             sink.extend(_as_block(step))
-        if progress is not None:
-            progress(k, load_factor, iterations, residual)
+            stored[0] += 1
+        report.iterations += iterations
+        report.steps += 1
+        report("running", done=k, total=settings.steps, t=load_factor, residual=residual)
 
-    solution = _static.solve_static(model, scene.static_settings(), on_step=on_step)
-    joints = recorder.joint_forces(solution)
-    sink.add(joints)
-    return {**stack_steps(steps, recorder.static_arrays()), **joints}, solution.status, solution.message
+    report("compiling", total=settings.steps)
+    solution = _static.solve_static(model, settings, on_step=on_step, resume=sink.restart, stop=stop,
+                                    on_chunk=lambda r: sink.checkpoint({**r, "stored": stored[0]}))
+    data = stack_steps(steps, recorder.static_arrays()) if sink.restart is None else {}
+    return data, solution.status, solution.message
+
+
+def _no_joint_forces(model) -> tuple:
+    return tuple(np.zeros(jt.n_constraints, np.asarray(model.X).dtype) for jt in model.joints)
 
 
 def _initial_block(model, initial, recorder):
@@ -142,20 +210,38 @@ def _initial_block(model, initial, recorder):
                               for j, jt in enumerate(model.joints))})
 
 
-def _solve_dynamic(scene, model, sink, progress):
+def _solve_dynamic(scene, model, sink, report, stop):
     settings = scene.dynamic_settings()
     recorder = DynamicRecorder(model, beams=scene.output_beams)
-    sink.open(recorder.static_arrays())
+    total = settings.n_steps // settings.every * settings.every
+    report("compiling", total=total, t_end=settings.t_end)
     initial = _dynamic.start(model, settings)
-    sink.extend(_initial_block(model, initial, recorder))
-    solution = _dynamic.solve_dynamic(model, settings,
-                                      on_chunk=lambda out: sink.extend(recorder.block(out)),
-                                      progress=progress, initial=initial)
-    data = {**recorder.static_arrays(), **recorder.solution_block(solution)}
+    if sink.restart is None:
+        sink.open(recorder.static_arrays())
+        sink.extend(_initial_block(model, initial, recorder))
+        sink.checkpoint({**{f: np.asarray(getattr(initial[0], f)) for f in _dynamic.RESTART_FIELDS},
+                         "stored": 1, "iterations": 0, "factorizations": 0})
+
+    done = [(sink.restart["stored"] - 1) * settings.every if sink.restart is not None else 0]
+
+    def on_chunk(out):
+        sink.extend(recorder.block(out))
+        if out["restart"] is not None:
+            sink.checkpoint(out["restart"])
+        report.iterations += int(np.sum(out["iterations"]))
+        report.steps += len(out["t"]) * settings.every
+        done[0] += len(out["t"]) * settings.every
+        report("running", done=done[0], total=total, t=float(out["t"][-1]), t_end=settings.t_end,
+               residual=float(out["residual"][-1]))
+
+    solution = _dynamic.solve_dynamic(model, settings, on_chunk=on_chunk, initial=initial,
+                                      resume=sink.restart, stop=stop)
+    data = ({**recorder.static_arrays(), **recorder.solution_block(solution)} if sink.restart is None
+            else {})
     return data, solution.status, solution.message
 
 
-def _solve_modal(scene, model, sink, progress):
+def _solve_modal(scene, model, sink, report, stop):
     about, n_modes = scene.modal_about, scene.modes
     recorder = StaticRecorder(model, beams=scene.output_beams)
     static = recorder.static_arrays()
@@ -179,6 +265,7 @@ def _solve_modal(scene, model, sink, progress):
         for j, (jt, f) in enumerate(zip(model.joints, sol.joint_forces)):
             lam = lam.at[j, :jt.n_constraints].set(jnp.asarray(f[-1], dtype) / k)
         z, t = model.merge(jnp.asarray(sol.q[-1], dtype), lam), jnp.asarray(1.0, dtype)
+    report("compiling")
     modes = modal_analysis(model, n_modes, z=z, t=t, k=k)
     freqs = np.asarray(modes.frequencies)
     modal = {"modal/frequencies": freqs,
@@ -186,7 +273,8 @@ def _solve_modal(scene, model, sink, progress):
     sink.open({**static, **modal})
     sink.extend(steps)
     data = {**static, **modal, **steps}
-    listing = ", ".join(f"{f:.6g}" for f in freqs)
+    listing = ", ".join(f"{f:.6g}" + (" (rigid-body)" if rigid else "")
+                        for f, rigid in zip(freqs, np.asarray(modes.rigid_body)))
     if not bool(modes.converged) or not np.all(np.isfinite(freqs)):
         return data, "failed", (f"the eigen-solver did not converge for all {n_modes} modes about "
                                 f"the {about} state (frequencies so far: {listing} Hz); try fewer "
@@ -319,20 +407,30 @@ def _solve_traced(scene, model, throw):
                    scene="")
 
 
-def solve(scene: Scene, output=None, throw: bool = True,
-          progress: Optional[Callable] = None) -> Results:
+def solve(scene: Scene, output=None, throw: bool = True, progress: Optional[Callable] = None,
+          stop: Optional[Callable] = None, resume: bool = False) -> Results:
     """Solve ``scene`` (``[analysis] kind = "static" | "dynamic" | "modal"``).
 
     Args:
         scene: a :class:`~beamjax.scene.Scene` (from :func:`~beamjax.scene.load_scene`).
         output: optional path of an HDF5 results file, written incrementally (static: each
             converged step; dynamic: each compiled chunk of steps; each write flushed), plus its
-            XDMF sidecar (``.xmf``) when the run ends.
+            XDMF sidecar (``.xmf``) when the run ends. With it, a static or dynamic run also keeps
+            in ``/restart`` the state after its last finished chunk (what ``resume`` needs).
         throw: on solver failure, raise :class:`SolverError` (True) or return the finished part
             with ``status="failed"`` (False).
-        progress: optional callback. Static: ``progress(k, load_factor, iterations, residual)``
-            after every converged step (k = 1, 2, ...). Dynamic: ``progress(t, t_end)`` after each
-            compiled chunk. Modal: not called.
+        progress: optional ``progress(p)`` with a :class:`Progress` ``p``: once before the
+            programs compile, then after every converged static load step and after each compiled
+            chunk of time steps.
+        stop: optional ``stop() -> bool``, asked before each chunk of load or time steps (a
+            static chunk is ``[analysis] chunk`` load steps, a dynamic one ``chunk`` stored
+            steps): True ends the run there, returning (never raising) the steps so far with
+            status "interrupted"; the file is closed with that status and can be resumed.
+        resume: continue the stopped or failed run in ``output`` (a static or dynamic analysis):
+            its steps after its restart are dropped, the run goes on from there and the file ends
+            as that of an uninterrupted run (the same steps, to round-off). The scene must be the
+            one the file holds, up to the Newton controls ``RESUME_MAY_CHANGE``; otherwise
+            `~beamjax.scene.SceneError` names what differs.
 
     Returns:
         :class:`~beamjax.results.Results` of the ``[output]`` subset of steps and beams.
@@ -369,11 +467,15 @@ def solve(scene: Scene, output=None, throw: bool = True,
     attrs = {"beamjax_version": __version__, "jax_version": jax.__version__,
              "scene": scene.to_toml(), "analysis": kind,
              "precision": str(np.asarray(model.X).dtype)}
-    sink = _Sink(output, attrs)
+    if resume:
+        _check_resumable(scene, output)
     start = time.perf_counter()
+    sink = _Sink(output, attrs, resume)
     try:
         with _compile_timer() as compile_seconds:
-            data, status, message = _SOLVERS[kind](scene, model, sink, progress)
+            data, status, message = _SOLVERS[kind](scene, model, sink, _Reporter(progress, kind, start), stop)
+            if resume:
+                data = {**data, **sink.steps()}
             failure = _failure_arrays(scene, model, data)
             sink.add(failure)
             data.update(failure)
@@ -388,10 +490,57 @@ def solve(scene: Scene, output=None, throw: bool = True,
     results = Results(data=data, analysis=kind, status=status, message=message,
                       precision=attrs["precision"], version=__version__,
                       jax_version=jax.__version__, scene=attrs["scene"], **timings)
-    if status != "success" and throw:
-        kept = (f"The {results.n_steps} stored steps up to the failure are in .results"
-                if results.n_steps else "The partial results are in .results")
-        if output is not None:
-            kept += f" and in {output}"
-        raise SolverError(f"{message.rstrip('.')}. {kept}.", results)
+    if status == "failed" and throw:
+        kept = f"{results.n_steps} stored steps up to the failure are kept" if results.n_steps else \
+            "the partial results are kept"
+        kept += f" in {output}" if output is not None else ""
+        raise SolverError(f"{message.rstrip('.')}. {kept[0].upper()}{kept[1:]}.", results)
     return results
+
+
+#: the ``[analysis]`` keys a resumed run may change: Newton's controls, which decide how a step
+#: is found, not the answer it converges to (a failed run goes on with more cuts or iterations)
+RESUME_MAY_CHANGE = ("tolerance", "max_iterations", "max_cuts", "newton")
+
+
+def _differences(a, b, path="") -> list:
+    """The key paths where two parsed TOML documents differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b), key=str):
+            out += _differences(a.get(key), b.get(key), f"{path}.{key}" if path else str(key))
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{path}[{i}]")]
+    return [] if a == b else [path]
+
+
+def _check_resumable(scene, output) -> None:
+    """Refuse (`SceneError`, naming what differs) a resume whose file is not a stopped run of this
+    scene."""
+    import tomllib
+
+    from .io.hdf5 import read_attrs
+    from .scene import SceneError
+
+    if scene.analysis_kind == "modal":
+        raise SceneError("resume: a modal analysis is one solve; run it again instead")
+    if output is None:
+        raise SceneError("resume: give the results file of the run to continue (output / -o)")
+    try:
+        stored = read_attrs(output)
+    except OSError as e:
+        raise SceneError(f"resume: {output}: cannot read a results file ({e})") from None
+    if "scene" not in stored:
+        raise SceneError(f"resume: {output} holds no run to continue (no scene in it)")
+    if stored.get("status") == "success":
+        raise SceneError(f"resume: {output} holds a finished run (status success): nothing to continue")
+    if not stored.get("restart"):
+        raise SceneError(f"resume: {output} has no restart state (written by a beamjax older than "
+                         f"this one, or by a run stopped before its first step)")
+    differ = [d for d in _differences(tomllib.loads(stored["scene"]), tomllib.loads(scene.to_toml()))
+              if not (d.startswith("analysis.") and d.split(".", 1)[1] in RESUME_MAY_CHANGE)]
+    if differ:
+        raise SceneError(f"resume: the scene differs from the one of the run in {output} at "
+                         f"{', '.join(differ)}; only analysis.{', analysis.'.join(RESUME_MAY_CHANGE)} "
+                         f"may change (run without resume to start again)")

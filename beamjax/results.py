@@ -161,9 +161,10 @@ class StaticRecorder(_Recorder):
         super().__init__(model, beams)
         self.every = int(every)
 
-    def reference_step(self) -> dict:
-        """The arrays of the reference state (load factor 0, q = 0)."""
-        return self.step(0, 0.0, np.zeros((self.X.shape[0], 6), self.dtype), 0, 0.0)
+    def reference_step(self, joint_forces=None) -> dict:
+        """The arrays of the reference state (load factor 0, q = 0; ``joint_forces`` as in
+        :meth:`step`)."""
+        return self.step(0, 0.0, np.zeros((self.X.shape[0], 6), self.dtype), 0, 0.0, joint_forces)
 
     def joint_forces(self, solution) -> dict:
         """``joints/<i>/force`` (T, n_c) of the stored steps of a `StaticSolution`."""
@@ -173,10 +174,12 @@ class StaticRecorder(_Recorder):
     def stores(self, k: int, load_factor: float) -> bool:
         return k % self.every == 0 or bool(np.isclose(load_factor, 1.0, rtol=0.0, atol=1e-12))
 
-    def step(self, k: int, load_factor: float, q, iterations: int, residual: float) -> Optional[dict]:
+    def step(self, k: int, load_factor: float, q, iterations: int, residual: float,
+             joint_forces=None) -> Optional[dict]:
         """Arrays of one converged step (no step axis), or None if step k is not stored.
 
-        q: (n_nodes, 6) [u, θ] per node.
+        q: (n_nodes, 6) [u, θ] per node; joint_forces: optional tuple of (n_c,) kλ per joint, stored
+        as ``joints/<i>/force``.
         """
         if not self.stores(k, load_factor):
             return None
@@ -191,6 +194,8 @@ class StaticRecorder(_Recorder):
         out["energy/potential"] = np.asarray(potential, self.dtype)
         out["solver/iterations"] = np.asarray(iterations, np.int32)
         out["solver/residual"] = np.asarray(residual, self.dtype)
+        for i, f in enumerate(joint_forces or ()):
+            out[f"joints/{i}/force"] = np.asarray(f, self.dtype)
         return out
 
 

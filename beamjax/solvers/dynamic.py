@@ -55,7 +55,8 @@ from .newton import NEWTON_METHODS, implicit_root, newton_solve, stop_gradient
 from .status import RESULTS, ROUNDOFF, SolverResult, code, from_code
 
 __all__ = ["ADJOINTS", "DynamicSettings", "DynamicState", "DynamicSolution", "Trajectory",
-           "alpha_coefficients", "dynamic_trajectory", "initial_state", "run_chunk", "solve_dynamic", "start"]
+           "alpha_coefficients", "dynamic_trajectory", "initial_state", "restart_state", "run_chunk",
+           "solve_dynamic", "start"]
 
 #: ``adjoint`` of `dynamic_trajectory`: "implicit" (reverse-differentiable, no step cuts) or None
 ADJOINTS = ("implicit", None)
@@ -473,8 +474,17 @@ def start(model, settings: DynamicSettings, compile_chunk: bool = True):
     return st, k, (zero, zero.copy(), zero.copy())
 
 
+RESTART_FIELDS = ("t", "z", "v", "acc", "a")  # the DynamicState fields a restart holds
+
+
+def restart_state(restart: dict) -> DynamicState:
+    """The `DynamicState` of a restart (see `solve_dynamic`), as JAX arrays."""
+    return DynamicState(**{f: jnp.asarray(restart[f]) for f in RESTART_FIELDS})
+
+
 def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable] = None,
-                  progress: Optional[Callable] = None, initial=None) -> DynamicSolution:
+                  progress: Optional[Callable] = None, initial=None, resume: Optional[dict] = None,
+                  stop: Optional[Callable] = None) -> DynamicSolution:
     """Integrate the model from rest at t = 0 to ``settings.t_end``.
 
     Args:
@@ -482,15 +492,22 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         settings: `DynamicSettings`.
         on_chunk: optional ``on_chunk(outputs)`` called after each chunk with the stored steps of
             that chunk (dict of numpy arrays: t, q, v, joint_forces, iterations, residual, kinetic,
-            strain, potential) — for streaming to a file.
+            strain, potential) and ``restart``, the restart after it — for streaming to a file.
         progress: optional ``progress(t, t_end)`` after each chunk.
         initial: the output of `start` for this model and settings, if the caller has it (the
             programs are then compiled already); None: `start` is called here.
+        resume: a ``restart`` of an earlier run of the same model and settings that stopped (dict:
+            the integrator state t, z (n_blocks, 6), v, acc, a (n_nodes, 6) after its last finished
+            chunk, ``stored``: its stored steps, the initial one included, and its ``iterations`` and
+            ``factorizations`` so far). The run goes on from there and returns the steps after it
+            only; chunks end where they end in an uninterrupted run, so the steps are the same.
+        stop: optional ``stop() -> bool``, asked before each chunk; True ends the run there with
+            status "interrupted", every finished step kept.
 
     Returns:
         `DynamicSolution` (status "failed" with every finished step kept when a step fails after
-        ``max_cuts`` cuts); ``compile_seconds`` is the time before the time loop (`start`: the
-        compilation of both programs on a first call).
+        ``max_cuts`` cuts, "interrupted" when ``stop`` asked); ``compile_seconds`` is the time
+        before the time loop (`start`: the compilation of both programs on a first call).
     """
     import time as _time
 
@@ -508,11 +525,22 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         lists["iterations"].append(its), lists["factorizations"].append(nf), lists["residual"].append(res)
         lists["kinetic"].append(kin), lists["strain"].append(strain), lists["potential"].append(pot)
 
-    record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None], np.zeros(1, np.int32),
-           np.zeros(1, np.int32), np.zeros(1), kin[None], strain[None], pot[None])
-    done, status, message = 0, "success", ""
-    t_last = 0.0
+    if resume is None:
+        record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None],
+               np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), kin[None], strain[None], pot[None])
+        done, prior_its, prior_nf = 0, 0, 0
+    else:
+        st = restart_state(resume)
+        done = int(resume["stored"]) - 1
+        prior_its, prior_nf = int(resume["iterations"]), int(resume["factorizations"])
+    status, message = "success", ""
+    t_last = float(np.asarray(st.t))
     while done < n_out_total:
+        if stop is not None and stop():
+            status = "interrupted"
+            message = (f"stopped at t = {t_last:.6g} of {settings.t_end:g} after {done} of "
+                       f"{n_out_total} stored time steps, on request; the steps so far are kept")
+            break
         n_out = min(settings.chunk, n_out_total - done)
         st, ok, outs = run_chunk(model, st, ok, k, settings, jnp.int32(n_out))
         outs = jax.tree_util.tree_map(np.asarray, outs)
@@ -521,37 +549,47 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
         record(outs["t"][sl], outs["z"][sl], outs["v"][sl], outs["iterations"][sl],
                outs["factorizations"][sl], outs["residual"][sl], outs["kinetic"][sl], outs["strain"][sl],
                outs["potential"][sl])
+        done += n_good
         if on_chunk is not None and n_good:
             q, lam = model.split(outs["z"][sl])
+            restart = {f: np.asarray(getattr(st, f)) for f in RESTART_FIELDS}
+            restart.update(stored=done + 1,
+                           iterations=prior_its + sum(int(np.sum(i)) for i in lists["iterations"]),
+                           factorizations=prior_nf + sum(int(np.sum(i)) for i in lists["factorizations"]))
             on_chunk({"t": outs["t"][sl], "q": q, "v": outs["v"][sl],
                       "joint_forces": tuple(np.asarray(k) * lam[:, j, : jt.n_constraints]
                                             for j, jt in enumerate(model.joints)),
                       "iterations": outs["iterations"][sl], "residual": outs["residual"][sl],
                       "kinetic": outs["kinetic"][sl], "strain": outs["strain"][sl],
-                      "potential": outs["potential"][sl]})
-        done += n_good
+                      "potential": outs["potential"][sl],
+                      "restart": restart if n_good == n_out else None})
         t_last = float(outs["t"][n_good - 1]) if n_good else t_last
         if progress is not None:
             progress(t_last, settings.t_end)
         if n_good < n_out:
-            t_fail = t_last
             status = "failed"
-            message = (f"the time step after t = {t_fail:.6g} failed: Newton did not converge even after "
+            message = (f"the time step after t = {t_last:.6g} failed: Newton did not converge even after "
                        f"{settings.max_cuts} step cuts. Try a smaller dt, a larger max_iterations or a "
-                       f"smaller rho_inf; the {done} stored steps before it are kept.")
+                       f"smaller rho_inf.")
             break
-    its = np.concatenate(lists["iterations"])
-    n_fact = np.concatenate(lists["factorizations"])
+    its = np.concatenate(lists["iterations"]) if lists["t"] else np.zeros(0, np.int32)
+    n_fact = np.concatenate(lists["factorizations"]) if lists["t"] else np.zeros(0, np.int32)
     if status == "success":
-        per = settings.every * max(len(its) - 1, 1)
+        total_its, total_nf = prior_its + int(its.sum()), prior_nf + int(n_fact.sum())
+        per = settings.every * max(n_out_total, 1)
         message = (f"integrated {settings.n_steps} steps to t = {settings.t_end:g} with "
-                   f"{int(its.sum())} Newton iterations ({its.sum() / per:.2f} per step) and "
-                   f"{int(n_fact.sum())} factorizations of the iteration matrix "
-                   f"({n_fact.sum() / per:.2f} per step)")
+                   f"{total_its} Newton iterations ({total_its / per:.2f} per step) and "
+                   f"{total_nf} factorizations of the iteration matrix "
+                   f"({total_nf / per:.2f} per step)")
+    if not lists["t"]:  # resumed and stopped at once: no new step
+        zn, zb = np.zeros((0, model.n_nodes, 6)), np.zeros((0, model.n_blocks, 6))
+        record(np.zeros(0), zb, zn, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0),
+               np.zeros(0), np.zeros(0), np.zeros(0))
     lam = np.concatenate(lists["lam"])
     return DynamicSolution(
         time=np.concatenate(lists["t"]), q=np.concatenate(lists["q"]), v=np.concatenate(lists["v"]),
-        iterations=its, factorizations=np.concatenate(lists["factorizations"]),
+        iterations=np.concatenate(lists["iterations"]),
+        factorizations=np.concatenate(lists["factorizations"]),
         residual=np.concatenate(lists["residual"]),
         kinetic=np.concatenate(lists["kinetic"]), strain=np.concatenate(lists["strain"]),
         potential=np.concatenate(lists["potential"]),

@@ -292,28 +292,57 @@ def failure_message(s, settings: StaticSettings) -> str:
             + ". Try more load steps, a larger max_iterations, or check supports and loads.")
 
 
-def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Optional[Callable] = None):
+RESTART_FIELDS = tuple(f.name for f in dataclasses.fields(PathState))  # a restart's PathState fields
+
+
+def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Optional[Callable] = None,
+                 resume: Optional[dict] = None, stop: Optional[Callable] = None,
+                 on_chunk: Optional[Callable] = None):
     """Solve the static equilibrium of ``model`` for load factors 0 → 1.
 
     Args:
         model: a `beamjax.model.Model`.
         settings: `StaticSettings`.
-        on_step: optional ``on_step(k, load_factor, q, iterations, residual)`` called (in Python)
-            after each converged scheduled step, k = 1, 2, ...; used to stream results to a file.
+        on_step: optional ``on_step(k, load_factor, q, iterations, residual, joint_forces)`` called
+            (in Python) after each converged scheduled step, k = 1, 2, ...; ``joint_forces`` a tuple
+            of (n_c,) arrays kλ per joint; used to stream results to a file.
+        resume: a restart of an earlier solve of the same model that stopped (the ``on_chunk``
+            argument of its last finished chunk): the solve goes on from there and returns the
+            steps after it only. Chunks end where they end in an uninterrupted solve, so the
+            steps are the same.
+        stop: optional ``stop() -> bool``, asked before each chunk; True ends the solve there with
+            status "interrupted", the converged steps kept.
+        on_chunk: optional ``on_chunk(restart)`` after each chunk whose steps all converged:
+            ``restart`` a dict of numpy arrays, the `PathState` fields and the ``iterations`` and
+            ``roundoff`` counts so far.
 
     Returns:
         `StaticSolution` (status "failed" with the converged steps kept if a step fails after
-        ``max_cuts`` step cuts).
+        ``max_cuts`` step cuts, "interrupted" when ``stop`` asked).
     """
     # settings that run the same chunks share one compiled program
     settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.steps))
     k = stiffness_scale(model)
-    s = initial_path_state(model, settings)
-    ts, qs, its, nfs, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0], [0.0], \
-        [np.zeros((model.n_joints, 6))]
-    n_roundoff, status, message = 0, "success", ""
-    while len(ts) - 1 < settings.steps:
-        done = len(ts) - 1
+    k_np = np.asarray(k)
+    ts, qs, its, nfs, res, lams = [], [], [], [], [], []
+    if resume is None:
+        s = initial_path_state(model, settings)
+        ts, qs, its, nfs, res, lams = [0.0], [np.zeros((model.n_nodes, 6))], [0], [0], [0.0], \
+            [np.zeros((model.n_joints, 6))]
+        n_roundoff, prior_its = 0, 0
+    else:
+        s = PathState(**{f: jnp.asarray(resume[f]) for f in RESTART_FIELDS})
+        # the residual history of the last failed try has max_iterations + 1 entries
+        s = eqx.tree_at(lambda p: p.history, s, initial_path_state(model, settings).history)
+        n_roundoff, prior_its = int(resume["roundoff"]), int(resume["iterations"])
+    status, message = "success", ""
+    while int(s.i) < settings.steps:
+        done = int(s.i)
+        if stop is not None and stop():
+            status = "interrupted"
+            message = (f"stopped at load factor {float(s.t):.6g} after {done} of {settings.steps} load "
+                       f"steps, on request; the steps so far are kept")
+            break
         s, outs = run_chunk(model, k, settings, s, jnp.int32(min(settings.chunk, settings.steps - done)))
         t_c, z_c, its_c, nfs_c, res_c, codes_c = jax.device_get(outs)
         for j in range(int(s.i) - done):  # the converged scheduled steps of this chunk
@@ -326,24 +355,29 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
             nfs.append(int(nfs_c[j]))
             res.append(float(res_c[j]))
             if on_step is not None:
-                on_step(len(ts) - 1, ts[-1], qs[-1], its[-1], res[-1])
+                on_step(done + j + 1, ts[-1], qs[-1], its[-1], res[-1],
+                        tuple(k_np * lams[-1][i, : jt.n_constraints] for i, jt in enumerate(model.joints)))
         if bool(s.failed):
             status, message = "failed", failure_message(s, settings)
             break
+        if on_chunk is not None:
+            restart = {f: np.asarray(getattr(s, f)) for f in RESTART_FIELDS}
+            on_chunk({**restart, "iterations": prior_its + int(np.sum(its)), "roundoff": n_roundoff})
     if status == "success":
-        message = f"converged in {len(ts) - 1} load steps, {int(np.sum(its))} Newton iterations"
+        message = (f"converged in {settings.steps} load steps, {prior_its + int(np.sum(its))} Newton "
+                   f"iterations")
         if n_roundoff:
             message += f"; {n_roundoff} step(s) accepted at the round-off floor"
-    k = np.asarray(k)
+    empty = np.zeros((0, model.n_joints, 6))
+    lam_all = np.stack(lams) if lams else empty
     return StaticSolution(
         load_factors=np.asarray(ts),
-        q=np.stack(qs),
+        q=np.stack(qs) if qs else np.zeros((0, model.n_nodes, 6)),
         iterations=np.asarray(its, np.int32),
         factorizations=np.asarray(nfs, np.int32),
         residual=np.asarray(res),
-        joint_forces=tuple(np.stack([k * l[j, : jt.n_constraints] for l in lams])
-                           for j, jt in enumerate(model.joints)),
-        k=k,
+        joint_forces=tuple(k_np * lam_all[:, j, : jt.n_constraints] for j, jt in enumerate(model.joints)),
+        k=k_np,
         status=status,
         message=message,
     )

@@ -30,7 +30,7 @@ DT, T_END = 1e-3, 0.02
 def two_link_dict():
     """A double pendulum: two 1 m steel links (0.1 x 0.1 m), one element each, released from the
     horizontal, a ground hinge and a hinge between the links (axes along Y), a point mass at the
-    free end; 20 steps of 1 ms, every 2nd stored."""
+    free end; 20 steps of 1 ms, every 2nd stored, in chunks of 2 stored steps."""
     return {
         "title": "two links",
         "materials": {"steel": {"kind": "isotropic", "E": E, "nu": NU, "density": RHO}},
@@ -55,7 +55,7 @@ def two_link_dict():
         # the paper's iteration matrix compiles about a third faster than "full"; the converged
         # steps are the same (docs/formulation.md §7)
         "analysis": {"kind": "dynamic", "t_end": T_END, "dt": DT, "rho_inf": 0.9,
-                     "iteration_matrix": "paper"},
+                     "iteration_matrix": "paper", "chunk": 2},
         "output": {"every": 2},
     }
 
@@ -196,9 +196,12 @@ def test_failure_keeps_the_finished_steps_in_the_file(tmp_path, capsys, monkeypa
     monkeypatch.setattr(cli, "load_scene", lambda p: failing)
     assert cli.main(["run", "scene.toml", "-o", str(tmp_path / "cli.h5")]) == 1
     captured = capsys.readouterr()
-    # after the progress lines of a run that took over a second (here: one that compiles)
-    err = [line for line in captured.err.splitlines() if not re.match(r"t = \S+ of \S+ \(", line)]
-    assert err[0].startswith("beamjax run: solver failure: the time step after t = 0.01")
+    # after the progress lines (stderr is not a terminal: the first of each phase, and the last)
+    lines = captured.err.splitlines()
+    assert lines[0].startswith("compiling the dynamic solver programs")
+    assert re.match(r"t = 0.01 of 0.02 s \[ 50 %\], 10 of 20 time steps, \S+ steps/s, \S+ Newton it./step, "
+                    r"ETA ", lines[-2]), lines
+    assert lines[-1].startswith("beamjax run: solver failure: the time step after t = 0.01")
     assert "solve: failed" in captured.out and "Traceback" not in captured.err
 
 

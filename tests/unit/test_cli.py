@@ -94,7 +94,8 @@ def test_solver_failure_exits_1_and_keeps_the_file(tmp_path, capsys, monkeypatch
     out_file = tmp_path / "failed.h5"
     assert cli.main(["run", str(EXAMPLE), "-o", str(out_file)]) == 1
     captured = capsys.readouterr()
-    assert captured.err.startswith("beamjax run: solver failure: load step 1 of 5 failed")
+    assert captured.err.startswith("compiling the static solver programs")  # the progress line
+    assert captured.err.splitlines()[1].startswith("beamjax run: solver failure: load step 1 of 5 failed")
     assert "residual history" in captured.err and str(out_file) in captured.err
     assert "solve: failed" in captured.out and "Traceback" not in captured.err
     back = read_results(out_file)

@@ -120,10 +120,11 @@ def test_solve_writes_the_output_subset_incrementally(tmp_path):
     scene = load_scene(two_beam_dict())
     seen = []
 
-    def progress(k, load_factor, iterations, residual):
-        seen.append(k)
-        if k == 7:
-            raise KeyboardInterrupt  # an interrupted run (Ctrl-C) after step 7
+    def progress(p):
+        if p.phase == "running":
+            seen.append(p.done)
+            if p.done == 7:
+                raise KeyboardInterrupt  # an interrupted run (Ctrl-C) after step 7
 
     with pytest.raises(KeyboardInterrupt):
         solve(scene, output=path, progress=progress)

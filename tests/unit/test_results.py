@@ -27,7 +27,8 @@ P_A = 1000.0  # tip force on beam "a" (N, along z)
 def two_beam_dict():
     """Two steel cantilevers (0.05 x 0.1 m, 2 m, 4 elements): "a" with a tip force whose history is
     linear in three points (so a test can replace it), "b" with a distributed force; [output]
-    keeps every 2nd step of beam "a" only. Shared by test_io.py and test_cli.py."""
+    keeps every 2nd step of beam "a" only; chunks of 3 load steps. Shared by test_io.py, test_cli.py and
+    test_api_resume.py."""
     return {
         "title": "two cantilevers",
         "materials": {"steel": {"kind": "isotropic", "E": 2.1e11, "nu": 0.3, "density": 7850.0}},
@@ -43,7 +44,7 @@ def two_beam_dict():
              "history": [[0, 0], [0.5, 0.5], [1, 1]]},
             {"kind": "distributed_force", "beam": "b", "value": [0, 0, -500.0]},
         ],
-        "analysis": {"steps": 10},
+        "analysis": {"steps": 10, "chunk": 3},
         "output": {"every": 2, "beams": ["a"]},
     }
 
@@ -142,7 +143,7 @@ def test_solver_failure_keeps_the_converged_steps():
         solve(scene)
     msg = str(info.value)
     assert msg.startswith("load step 5 of 10 failed at load factor 0.5")
-    assert "residual history" in msg and "stored steps up to the failure are in .results." in msg
+    assert "residual history" in msg and "3 stored steps up to the failure are kept." in msg
     res = info.value.results
     assert res.status == "failed" and res.n_steps >= 3
     np.testing.assert_allclose(res["time"][:3], [0.0, 0.2, 0.4], atol=1e-15)
