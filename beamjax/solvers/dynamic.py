@@ -668,6 +668,13 @@ def dynamic_trajectory(model, settings: DynamicSettings, checkpoint_every: Optio
         raise ValueError(f"checkpoint_every = {checkpoint_every!r} is invalid: need an integer >= 1 "
                          f"(stored steps per checkpointed segment)")
     seg = min(int(checkpoint_every), n_out)
+    return _trajectory(model, settings, n_out, seg, cuts)
+
+
+@solver_jit
+def _trajectory(model, settings: DynamicSettings, n_out: int, seg: int, cuts: bool) -> Trajectory:
+    """The program of `dynamic_trajectory` (``n_out`` stored steps in segments of ``seg``; static
+    ints), compiled once per structure when called outside a trace."""
     n_seg = math.ceil(n_out / seg)
     seg_settings = dataclasses.replace(settings, chunk=seg)
     st0, k = _initial_state(model, settings)

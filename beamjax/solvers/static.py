@@ -439,6 +439,12 @@ def static_path(model, settings: StaticSettings = StaticSettings(), adjoint: Opt
     """
     if adjoint not in ADJOINTS:
         raise ValueError(f"adjoint = {adjoint!r} is invalid; choose one of {ADJOINTS}")
+    return _path(model, settings, adjoint)
+
+
+@solver_jit
+def _path(model, settings: StaticSettings, adjoint: Optional[str]) -> StaticPath:
+    """The program of `static_path`, compiled once per structure when called outside a trace."""
     dtype = model.X.dtype
     n_steps = settings.steps
     model_c = stop_gradient(model)
