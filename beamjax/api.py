@@ -90,9 +90,9 @@ class Progress:
 
     Attributes:
         analysis: "static", "dynamic" or "modal".
-        phase: "compiling" (once, before the first step: the solver programs are traced and
-            compiled, or loaded from a program store) or "running" (after each static load step,
-            and after each compiled chunk of time steps).
+        phase: "compiling" (once, before the solver programs are traced and compiled, or loaded
+            from a program store) or "running" (once when they are ready, then after each static
+            load step and after each compiled chunk of time steps).
         done: load steps or time steps finished (those of a resumed run included).
         total: load steps or time steps of the whole run.
         t: load factor (statics) or time (dynamics) reached.
@@ -188,6 +188,9 @@ def _solve_static(scene, model, sink, report, stop):
         report("running", done=k, total=settings.steps, t=load_factor, residual=residual)
 
     report("compiling", total=settings.steps)
+    _static.start(model, settings)
+    done = int(sink.restart["i"]) if sink.restart is not None else 0
+    report("running", done=done, total=settings.steps, t=done / settings.steps)
     solution = _static.solve_static(model, settings, on_step=on_step, resume=sink.restart, stop=stop,
                                     on_chunk=lambda r: sink.checkpoint({**r, "stored": stored[0]}))
     data = stack_steps(steps, recorder.static_arrays()) if sink.restart is None else {}
@@ -216,13 +219,15 @@ def _solve_dynamic(scene, model, sink, report, stop):
     total = settings.n_steps // settings.every * settings.every
     report("compiling", total=total, t_end=settings.t_end)
     initial = _dynamic.start(model, settings)
+    done = [(sink.restart["stored"] - 1) * settings.every if sink.restart is not None else 0]
+    report("running", done=done[0], total=total, t=float(sink.restart["t"]) if sink.restart else 0.0,
+           t_end=settings.t_end)
     if sink.restart is None:
         sink.open(recorder.static_arrays())
         sink.extend(_initial_block(model, initial, recorder))
         sink.checkpoint({**{f: np.asarray(getattr(initial[0], f)) for f in _dynamic.RESTART_FIELDS},
                          "stored": 1, "iterations": 0, "factorizations": 0})
 
-    done = [(sink.restart["stored"] - 1) * settings.every if sink.restart is not None else 0]
 
     def on_chunk(out):
         sink.extend(recorder.block(out))

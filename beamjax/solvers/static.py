@@ -295,6 +295,18 @@ def failure_message(s, settings: StaticSettings) -> str:
 RESTART_FIELDS = tuple(f.name for f in dataclasses.fields(PathState))  # a restart's PathState fields
 
 
+def _chunk_settings(settings: StaticSettings) -> StaticSettings:
+    """Settings that run the same chunks share one compiled program."""
+    return dataclasses.replace(settings, chunk=min(settings.chunk, settings.steps))
+
+
+def start(model, settings: StaticSettings = StaticSettings()) -> None:
+    """Compile the programs of `solve_static` for this model and settings (a call of the chunk
+    program that computes no step), so that a caller can tell compiling from solving."""
+    settings = _chunk_settings(settings)
+    run_chunk(model, stiffness_scale(model), settings, initial_path_state(model, settings), jnp.int32(0))
+
+
 def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Optional[Callable] = None,
                  resume: Optional[dict] = None, stop: Optional[Callable] = None,
                  on_chunk: Optional[Callable] = None):
@@ -320,8 +332,7 @@ def solve_static(model, settings: StaticSettings = StaticSettings(), on_step: Op
         `StaticSolution` (status "failed" with the converged steps kept if a step fails after
         ``max_cuts`` step cuts, "interrupted" when ``stop`` asked).
     """
-    # settings that run the same chunks share one compiled program
-    settings = dataclasses.replace(settings, chunk=min(settings.chunk, settings.steps))
+    settings = _chunk_settings(settings)
     k = stiffness_scale(model)
     k_np = np.asarray(k)
     ts, qs, its, nfs, res, lams = [], [], [], [], [], []

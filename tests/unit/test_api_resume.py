@@ -149,7 +149,7 @@ def test_sigterm_stops_and_the_command_line_resumes(tmp_path, monkeypatch, capsy
 
     def progress(self, p):
         report(self, p)
-        if p.phase == "running" and not sent:
+        if p.phase == "running" and p.steps and not sent:
             sent.append(os.kill(os.getpid(), signal.SIGTERM))
 
     monkeypatch.setattr(cli._ProgressLine, "__call__", progress)

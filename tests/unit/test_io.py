@@ -121,7 +121,7 @@ def test_solve_writes_the_output_subset_incrementally(tmp_path):
     seen = []
 
     def progress(p):
-        if p.phase == "running":
+        if p.phase == "running" and p.steps:  # after a step (not when the programs are ready)
             seen.append(p.done)
             if p.done == 7:
                 raise KeyboardInterrupt  # an interrupted run (Ctrl-C) after step 7
