@@ -4,7 +4,10 @@
                                                             # on stdout; the plot after the run
     beamjax check SCENE.toml                 # validate only
     beamjax info RESULTS.h5 [--scene]        # what a results file holds
-    beamjax plot RESULTS.h5 -o OUT.png       # tip displacements vs time / load factor, or modes
+    beamjax plot RESULTS.h5 -o OUT.png       # tip displacements (and energies) vs time / load
+                                            # factor, or mode shapes; a sweep file: --y DATASET[INDEX]
+                                            # against the swept values (docs/plots.md)
+    beamjax animate RESULTS.h5 -o OUT.gif    # the deformed beams in 3-D over time (.mp4 with ffmpeg)
     beamjax sweep SCENE.toml --set PATH=VALUES [--set ...] -o SWEEP.h5   # many designs (vmap),
                                             # [--devices N]: sharded over N CPU devices (one per core)
     beamjax optimize SCENE.toml --objective "minimize DATASET[INDEX]" --vary PATH[=LO:HI] ...
@@ -269,16 +272,20 @@ def _run(args) -> int:
 
 
 def _plot(args) -> int:
-    from .plot import plot
+    """``beamjax plot`` and ``beamjax animate``."""
+    from .plot import animate, plot
 
     try:
-        print(plot(args.results, args.output))
+        if args.command == "animate":
+            print(animate(args.results, args.output, frames=args.frames, fps=args.fps))
+        else:
+            print(plot(args.results, args.output, y=args.y))
     except OSError as e:
-        print(f"beamjax plot: {args.results}: cannot read an HDF5 results file ({e})",
+        print(f"beamjax {args.command}: {args.results}: cannot read an HDF5 results file ({e})",
               file=sys.stderr)
         return 2
     except ValueError as e:
-        print(f"beamjax plot: {args.results}: {e}", file=sys.stderr)
+        print(f"beamjax {args.command}: {args.results}: {e}", file=sys.stderr)
         return 2
     return 0
 
@@ -524,11 +531,20 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("results", help="HDF5 results file")
     i.add_argument("--scene", action="store_true", help="also print the scene TOML stored in it")
     i.set_defaults(fn=_info)
-    pl = sub.add_parser("plot", help="plot a results file: tip displacements vs time (or load "
-                        "factor), or mode shapes")
-    pl.add_argument("results", help="HDF5 results file")
+    pl = sub.add_parser("plot", help="plot a results file: tip displacements (and energies) vs time "
+                        "(or load factor), or mode shapes; or a sweep file's output vs the swept values")
+    pl.add_argument("results", help="HDF5 results file or sweep file")
     pl.add_argument("-o", "--output", required=True, metavar="PNG", help="PNG file to write")
+    pl.add_argument("--y", default=None, metavar="DATASET[INDEX]",
+                    help='sweep files: the output to plot, e.g. "beams/b/rotation[-1,-1,0]" (default: '
+                         "the frequencies of a modal sweep, else the tip displacements)")
     pl.set_defaults(fn=_plot)
+    an = sub.add_parser("animate", help="animate the deformed beams of a results file in 3-D")
+    an.add_argument("results", help="HDF5 results file (static or dynamic)")
+    an.add_argument("-o", "--output", required=True, metavar="GIF", help=".gif (or .mp4, needs ffmpeg)")
+    an.add_argument("--frames", type=int, default=60, help="at most this many frames (default 60)")
+    an.add_argument("--fps", type=float, default=15.0, help="frames per second (default 15)")
+    an.set_defaults(fn=_plot)
     sw = sub.add_parser("sweep", help="solve many designs at once (vmap, sharded over devices)")
     sw.add_argument("scene", help="scene TOML file")
     sw.add_argument("--set", action="append", default=[], metavar="PATH=VALUES",

@@ -34,7 +34,8 @@ import numpy as np
 from ..results import RESULTS_VERSION, Results
 from .xdmf import write_xdmf
 
-__all__ = ["ResultsWriter", "read_results", "describe_file", "dataset_shapes", "write_sweep"]
+__all__ = ["ResultsWriter", "read_results", "describe_file", "dataset_shapes", "write_sweep", "read_sweep",
+           "is_sweep_file"]
 
 _CHUNK_BYTES = 1 << 16  # target chunk size along T
 
@@ -209,3 +210,32 @@ def write_sweep(path, values: Mapping[str, np.ndarray], data: Mapping[str, np.nd
             d.attrs["coordinate"] = key
         for key, value in data.items():
             f.create_dataset(key, data=np.asarray(value))
+
+
+def is_sweep_file(path) -> bool:
+    """Whether an HDF5 file is a sweep file (:func:`write_sweep`: root attribute ``sweep_paths``).
+
+    Raises:
+        OSError: the file does not exist or is not an HDF5 file.
+    """
+    with h5py.File(os.fspath(path), "r") as f:
+        return "sweep_paths" in f.attrs
+
+
+def read_sweep(path) -> tuple[dict, dict, dict]:
+    """Read a sweep file (:func:`write_sweep`): ``(values, data, attrs)`` with ``values`` the swept
+    key path -> (B, ...) inputs in the order of ``sweep_paths``, ``data`` every other dataset by
+    its results path, (B, ...), and ``attrs`` the root attributes.
+
+    Raises:
+        OSError: the file does not exist or is not an HDF5 file.
+        ValueError: the file is not a sweep file.
+    """
+    with h5py.File(os.fspath(path), "r") as f:
+        a = {k: _attr(v) for k, v in f.attrs.items()}
+        if "sweep_paths" not in a:
+            raise ValueError("not a sweep file (no sweep_paths attribute; beamjax sweep -o writes one)")
+        paths = [p for p in str(a["sweep_paths"]).split(",") if p]
+        values = {p: f["sweep"][p][()] for p in paths}
+        data = {key: ds[()] for key, ds in _walk(f) if not key.startswith("sweep/")}
+    return values, data, a

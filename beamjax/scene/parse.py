@@ -116,8 +116,9 @@ def parse(data: Mapping) -> tuple[dict, dict]:
     _keys("", data, top_keys(), TOP, None)
     params: dict[str, Any] = {t.name: {} for t in SCHEMA if t.name != "output"}
     struct: dict[str, Any] = {}
-    if "title" in data:
-        struct["title"] = checks.string("title", data["title"])
+    for key in TOP.keys:  # title, units
+        if key.name in data:
+            struct[key.name] = checks.check_value(key.name, data[key.name], key, None, {})
     ctx = Context(struct)
     for table in SCHEMA:
         name = table.name

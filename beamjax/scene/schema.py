@@ -298,7 +298,10 @@ _JOINT_ANGLE = Key("angle", "table", "Drive the hinge: its angle against time.",
 # ----------------------------------------------------------------------------------------------
 
 TOP = Table("", "top", "Top-level keys.", keys=(
-    Key("title", "string", "A title, shown by `beamjax check` and stored in results files."),))
+    Key("title", "string", "A title, shown by `beamjax check` and stored in results files."),
+    Key("units", "choice", 'The unit system of the numbers: "SI" (m, kg, s, N, Pa, J; plot labels '
+        'show these units); absent, any consistent set, and plot labels say "scene units".',
+        choices=("SI",))))
 
 SCHEMA = (
     Table("materials", "named", "Materials by name: orthotropic plies (\"lamina\") or isotropic "
