@@ -20,7 +20,10 @@ of :mod:`beamjax.linalg`:
    error by about ``tol^2 |mu_i|``); or when that residual has stalled at its round-off floor
    (about ``eps cond(K - sigma M)``, which can exceed ``tol`` for stiff models) for
    ``STALL_ITERATIONS`` iterations, which counts as converged if the wanted eigenvalues then
-   change by less than ``STALL_EIGENVALUE_RTOL``; or after ``n_iterations`` iterations.
+   change by less than ``STALL_EIGENVALUE_RTOL`` (relative to ``lambda - sigma``) or than their
+   round-off, ``STALL_NOISE eps`` times the scale ``max_i A_ii / M_ii`` of ``A = K - sigma M``
+   (which decides for a rigid-body pair, whose ``lambda - sigma = -sigma`` can be small); or after
+   ``n_iterations`` iterations.
 
 The loop is a ``lax.while_loop``. Cost per iteration O(n_blocks w^2 b^2 p + n p^2): ``p`` banded
 solves and matvecs and ``p x p`` dense algebra. No ``n x n`` array is formed anywhere.
@@ -62,7 +65,7 @@ from ..linalg import band_factor, band_matvec, band_solve
 from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 
 __all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace",
-           "modal_analysis"]
+           "modal_analysis", "stiffness_mass_scale", "SHIFT_EXPONENT", "RIGID_EXPONENT"]
 
 #: A block vector whose M-norm after M-orthogonalisation against the previous ones falls below
 #: this fraction of its original M-norm counts as linearly dependent (dropped).
@@ -74,6 +77,20 @@ STALL_FACTOR = 0.999
 #: ... and accept such a stop as converged when the wanted eigenvalues changed by less than this
 #: (relative to ``lambda - sigma``) in the last iteration.
 STALL_EIGENVALUE_RTOL = 1e-10
+#: ... or by less than this many times ``eps max_i A_ii / M_ii`` (the round-off of an eigenvalue of
+#: the pencil; the rigid-body eigenvalues of free beams and hinged chains scatter by 0.01 to 0.1 times
+#: ``eps`` times that scale, measured).
+STALL_NOISE = 10.0
+#: `modal_analysis` factors ``K + sigma M`` with ``sigma = eps**SHIFT_EXPONENT * Lambda`` (eps of
+#: the model's float type: 1.5e-8 Lambda in float64), ``Lambda`` the model's stiffness-to-mass scale
+#: (the largest ``K_ii / M_ii`` over the translational DOFs, about the highest eigenvalue): far
+#: below the elastic eigenvalues of interest, far above the round-off of a rigid-body eigenvalue
+#: (about ``eps Lambda``); ``cond(K + sigma M)`` is about ``eps**-SHIFT_EXPONENT``.
+SHIFT_EXPONENT = 0.5
+#: An eigenvalue ``|omega^2| <= eps**RIGID_EXPONENT * Lambda`` (1.8e-12 Lambda in float64: the
+#: round-off of zero, a thousand times ``eps Lambda``, and a millionth of the shift) is a rigid-body
+#: (or mechanism) mode: its frequency is reported as exactly 0 and flagged.
+RIGID_EXPONENT = 0.75
 
 
 class EigenSolution(SolverResult):
@@ -254,7 +271,7 @@ def _subspace_iteration(K_band, M_band, shift, n_modes, n_iterations, p, tol):
         mu_new, X_new, MX_new, genuine_new = _rayleigh_ritz(*_m_orthonormalise(Y, MY, MX))  # A Y = M X
         worst = jnp.max(res)
         improved = worst < STALL_FACTOR * best
-        d_mu = jnp.abs(mu_new[:n_modes] - mu[:n_modes]) / jnp.abs(mu_new[:n_modes])
+        d_mu = jnp.abs(mu_new[:n_modes] - mu[:n_modes])
         return (
             k + 1, X_new, MX_new, mu_new, genuine_new, res,
             jnp.where(improved, worst, best), jnp.where(improved, 0, stall + 1), d_mu,
@@ -283,7 +300,12 @@ def _subspace_iteration(K_band, M_band, shift, n_modes, n_iterations, p, tol):
     big = jnp.argmax(jnp.abs(modes), axis=1)
     sign = jnp.sign(jnp.take_along_axis(modes, big[:, None], axis=1))
     modes = modes * jnp.where(sign == 0, 1.0, sign)
-    at_floor = (stall >= STALL_ITERATIONS) & jnp.all(d_mu <= STALL_EIGENVALUE_RTOL)
+    Ad = jnp.diagonal(A[:, w], axis1=1, axis2=2)
+    Md = jnp.diagonal(M_band[:, wm], axis1=1, axis2=2)
+    scale = jnp.max(jnp.where(Md > 0, jnp.abs(Ad) / jnp.where(Md > 0, Md, 1.0), 0.0))
+    noise = STALL_NOISE * jnp.finfo(A.dtype).eps * scale
+    stable = d_mu <= STALL_EIGENVALUE_RTOL * jnp.abs(mu[:n_modes]) + noise
+    at_floor = (stall >= STALL_ITERATIONS) & jnp.all(stable)
     exist = jnp.all(genuine[:n_modes])
     status = jnp.where(exist & jnp.all(res <= tol), SUCCESS,
                        jnp.where(exist & at_floor, ROUNDOFF, code(RESULTS.eigen_not_converged)))
@@ -364,23 +386,41 @@ class ModalSolution(SolverResult):
     """Natural frequencies and mode shapes of a model about a state.
 
     Attributes:
-        frequencies: (m,) natural frequencies (Hz), ascending.
+        frequencies: (m,) natural frequencies (Hz), ascending; exactly 0 for a rigid-body mode.
         eigenvalues: (m,) ω² (rad²/s²), differentiable.
         shapes: (m, n_nodes, 6) mass-normalised mode shapes [u, θ] per node.
+        rigid_body: (m,) bool, the rigid-body (and mechanism) modes: ω² at the round-off of zero
+            (``|ω²| <= eps**RIGID_EXPONENT`` times the model's stiffness-to-mass scale).
+        shift: () the σ of the factored ``K + σ M`` (rad²/s²).
         status, iterations, factorizations, residual: of the eigen-solver (`EigenSolution`).
     """
 
     frequencies: jax.Array
     eigenvalues: jax.Array
     shapes: jax.Array
+    rigid_body: jax.Array
+    shift: jax.Array
     status: RESULTS
     iterations: jax.Array
     factorizations: jax.Array
     residual: jax.Array
 
 
+def stiffness_mass_scale(K_band, M_band, translational):
+    """``Lambda``, the largest ``K_ii / M_ii`` over the DOFs where ``translational`` (n_blocks, 6)
+    bool and ``M_ii > 0`` (0 when there is none), from the diagonal blocks of the bands.
+
+    ``e_i^T K e_i / e_i^T M e_i`` lies between the lowest and the highest eigenvalue: the scale of
+    the highest translational (axial, shear) frequencies of the mesh."""
+    wk, wm = (K_band.shape[1] - 1) // 2, (M_band.shape[1] - 1) // 2
+    Kd = jnp.diagonal(K_band[:, wk], axis1=1, axis2=2)
+    Md = jnp.diagonal(M_band[:, wm], axis1=1, axis2=2)
+    use = translational & (Md > 0)
+    return jnp.max(jnp.where(use, jnp.abs(Kd) / jnp.where(use, Md, 1.0), 0.0))
+
+
 @functools.partial(solver_jit, export=True)
-def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int = 200, shift=0.0,
+def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int = 200, shift=None,
                    tol: float = 1e-10) -> ModalSolution:
     """Lowest natural frequencies of ``model`` about the state ``z`` (docs/formulation.md §5, §7).
 
@@ -390,13 +430,24 @@ def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int
     or lumped, rotational TᵀJT). Supports are eliminated (identity K rows, zero M rows), joints by
     their multiplier blocks: the modes satisfy the linearised constraints exactly.
 
+    Free structures and mechanisms: ``K`` is singular when the structure can move as a rigid body
+    (no or too few supports; hinges). The solve factors ``K + σ M`` instead (a spectral shift, σ =
+    ``eps**SHIFT_EXPONENT`` times the model's stiffness-to-mass scale `stiffness_mass_scale`), which
+    is regular and keeps the order of the eigenvalues; ω² = λ(K + σ M) − σ. A rigid-body mode comes
+    out at ω² ≈ 0 to round-off: its frequency is reported as exactly 0 and ``rigid_body`` flags
+    it (a free beam has six, a hinged pendulum one per hinge it can swing about). Frequencies are
+    never NaN for an existing mode; a mode beyond the finite eigenvalues (more modes than the free
+    degrees of freedom with mass) stays NaN and the status says not converged.
+
     Args:
         model: a `beamjax.model.Model`.
         n_modes: static number of modes.
         z: (n_blocks, 6) state (default: the undeformed reference).
         t: load factor of the state (for follower-load stiffness and the joints).
         k: augmented-Lagrangian scaling (default: the model's translational stiffness scale).
-        n_iterations, shift, tol: see `band_eigensolve`.
+        n_iterations, tol: see `band_eigensolve`.
+        shift: σ of the factored ``K + σ M`` (rad²/s², >= 0; `band_eigensolve`'s shift is −σ);
+            None: ``eps**SHIFT_EXPONENT`` times the stiffness-to-mass scale (above).
     """
     dtype = model.X.dtype
     if z is None:
@@ -408,9 +459,16 @@ def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int
     _, K = model.apply_supports(jnp.zeros_like(z), K, z, target)
     q, _ = model.split(z)
     M = model.mass_band(q)
-    sol = band_eigensolve(K, M, n_modes, n_iterations=n_iterations, shift=shift, tol=tol)
+    translational = jnp.zeros((model.n_blocks, 6), bool).at[model.node_block.array, :3].set(True)
+    scale = lax.stop_gradient(stiffness_mass_scale(K, M, translational))
+    eps = float(jnp.finfo(dtype).eps)
+    sigma = eps**SHIFT_EXPONENT * scale if shift is None else jnp.asarray(shift, dtype)
+    sol = band_eigensolve(K, M, n_modes, n_iterations=n_iterations, shift=-sigma, tol=tol)
     shapes = sol.modes.reshape(n_modes, model.n_blocks, 6)[:, model.node_block.array]
     lam = sol.eigenvalues
-    return ModalSolution(frequencies=jnp.sqrt(jnp.maximum(lam, 0.0)) / (2 * jnp.pi), eigenvalues=lam,
-                         shapes=shapes, status=sol.status, iterations=sol.iterations,
+    rigid = jnp.abs(lam) <= eps**RIGID_EXPONENT * scale
+    zero = rigid | (lam <= 0.0)  # the square root only of positive ω² (finite derivatives)
+    omega = jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, lam)))
+    return ModalSolution(frequencies=omega / (2 * jnp.pi), eigenvalues=lam, shapes=shapes,
+                         rigid_body=rigid, shift=sigma, status=sol.status, iterations=sol.iterations,
                          factorizations=sol.factorizations, residual=sol.residual)

@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as sla
 
 from beamjax.linalg import band_from_dense
-from beamjax.solvers.modal import band_eigenpairs, band_eigensolve, default_subspace
+from beamjax.solvers.modal import band_eigenpairs, band_eigensolve, default_subspace, stiffness_mass_scale
 
 # one compilation per (shapes, n_modes, n_iterations, subspace)
 solve = jax.jit(band_eigensolve, static_argnums=(2, 3, 4))
@@ -403,3 +403,15 @@ def test_argument_validation():
         band_eigenpairs(Kb, Mb, 3, subspace=13)
     with pytest.raises(ValueError, match="n_iterations"):
         band_eigenpairs(Kb, Mb, 3, n_iterations=0)
+
+
+def test_stiffness_mass_scale_is_the_largest_translational_diagonal_ratio():
+    # 2 blocks: K_ii = 1..12, M_ii = 2 but 0 at block 1's uz (a supported dof); rotations not counted
+    K = np.zeros((2, 3, 6, 6))
+    K[:, 1] = np.stack([np.diag(np.arange(1.0, 7.0)), np.diag(np.arange(7.0, 13.0))])
+    m = np.full((2, 6), 2.0)
+    m[1, 2] = 0.0
+    M = np.stack([np.diag(r) for r in m])[:, None]
+    translational = np.tile([True, True, True, False, False, False], (2, 1))
+    assert float(stiffness_mass_scale(jnp.asarray(K), jnp.asarray(M), translational)) == 8.0 / 2.0
+    assert float(stiffness_mass_scale(jnp.asarray(K), jnp.asarray(M), np.zeros((2, 6), bool))) == 0.0
