@@ -291,7 +291,9 @@ def _plot(args) -> int:
 
 
 def _check(args) -> int:
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene)  # refuses what cannot run (SceneError: exit status 2)
+    for line in scene.warnings():
+        print(f"beamjax check: warning: {line}", file=sys.stderr)
     print("OK")
     print(scene.describe())
     return 0

@@ -20,7 +20,8 @@ from ..solvers import dynamic as _dynamic
 from ..solvers import static as _static
 from . import parse as _parse
 from . import toml as _toml
-from .checks import FrozenDict, SceneError, check_time_step, choice, quote, resolve_node
+from .checks import (FrozenDict, SceneError, check_size, check_time_step, choice, memory_text, model_size,
+                     quote, resolve_node)
 from .schema import DEFAULT_MODES, table
 
 __all__ = ["Scene", "load_scene"]
@@ -298,6 +299,19 @@ class Scene(eqx.Module):
         """``[analysis] about`` of a modal analysis: "undeformed" (default) or "static"."""
         return self.structure["analysis"].get("about", "undeformed")
 
+    def size(self):
+        """:class:`~beamjax.scene.checks.Size`: nodes, unknowns, half-bandwidth, free degrees of
+        freedom, steps and the memory estimate of the solve (bytes; the formula is in
+        :func:`~beamjax.scene.checks.model_size`)."""
+        return model_size(self.structure, self.params)
+
+    def warnings(self, available: int | None = None) -> list[str]:
+        """What ``beamjax check`` warns about (each line starts with its key path): more load or
+        time steps than :data:`~beamjax.scene.schema.STEP_WARNING`, an estimated memory above
+        :data:`~beamjax.scene.checks.MEMORY_WARNING` of ``available`` (bytes; default: this
+        machine's). What cannot run was refused by :func:`load_scene` already."""
+        return check_size(self.structure, self.params, available)[1]
+
     # -- text ------------------------------------------------------------------------------------
 
     def to_dict(self) -> dict:
@@ -330,6 +344,10 @@ class Scene(eqx.Module):
               f"{'on' if st['gravity'] else 'off'}",
             f"  analysis: {a['kind']}" + (f" ({extra})" if extra else ""),
         ]
+        size = self.size()
+        lines.append(f"  size: {size.nodes} nodes, {size.dofs} unknowns (half-bandwidth "
+                     f"{size.half_bandwidth}), {size.free_dofs} free degrees of freedom; estimated "
+                     f"memory {memory_text(size.total)}")
         return "\n".join(lines)
 
 

@@ -7,20 +7,25 @@ offending value and names the valid values or range.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import json
 import math
+import os
 import re
 from typing import Any, Mapping
 
 import numpy as np
 
+from .. import joints as _joints
 from .. import model as _model
 from ..solvers import dynamic as _dynamic
-from .schema import BOX_WALLS, Key
+from ..solvers import static as _static
+from .schema import BOX_WALLS, DEFAULT_MODES, MAX_INT, STEP_WARNING, Key
 
 __all__ = ["SceneError", "FrozenDict", "Context", "check_value", "check_entry_relations", "time_steps",
-           "check_time_step", "resolve_node", "quote", "choices_text", "type_name"]
+           "check_time_step", "resolve_node", "quote", "choices_text", "type_name", "Size", "model_size",
+           "check_size", "available_memory", "memory_text"]
 
 
 class SceneError(ValueError):
@@ -158,7 +163,7 @@ class Context:
 
 def string(path: str, v) -> str:
     if not isinstance(v, str):
-        raise SceneError(f"{path}: expected a string, got {type_name(v)}")
+        raise SceneError(f"{path}: expected a string, got {_what_is(v)}")
     return v
 
 
@@ -171,18 +176,22 @@ def choice(path: str, v, options) -> str:
 
 def boolean(path: str, v) -> bool:
     if not isinstance(v, bool):
-        raise SceneError(f"{path}: expected true or false, got {type_name(v)}")
+        raise SceneError(f"{path}: expected true or false, got {_what_is(v)}")
     return v
 
 
-def integer(path: str, v, minimum: int) -> int:
+def integer(path: str, v, minimum: int, maximum: int = MAX_INT) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         if isinstance(v, float) and v.is_integer():
             v = int(v)
         else:
-            raise SceneError(f"{path}: expected an integer >= {minimum}, got {quote(v)}")
+            got = quote(v) if _is_number(v) else _what_is(v)
+            raise SceneError(f"{path}: expected an integer >= {minimum}, got {got}")
+    text = str(v) if abs(v) < 10**15 else f"an integer of {len(str(abs(v)))} digits"
     if v < minimum:
-        raise SceneError(f"{path}: {v} is not valid; need an integer >= {minimum}")
+        raise SceneError(f"{path}: {text} is not valid; need an integer >= {minimum}")
+    if v > maximum:
+        raise SceneError(f"{path}: {text} is not valid; need an integer <= {maximum}")
     return v
 
 
@@ -193,16 +202,19 @@ def _is_number(x) -> bool:
 def real(path: str, v, key: Key | None = None) -> np.ndarray:
     """A finite number in the range of ``key``, as a 0-d float array."""
     if not _is_number(v):
-        raise SceneError(f"{path}: expected a number, got {type_name(v)}")
+        raise SceneError(f"{path}: expected a number, got {_what_is(v)}")
     x = float(v)
     if not math.isfinite(x):
         raise SceneError(f"{path}: {x} is not valid; need a finite number")
     if key is not None and key.lo is not None:
         lo = key.lo
         if key.hi is not None:
-            if not lo <= x <= key.hi:
-                raise SceneError(f"{path}: {quote(v)} is not valid; need {_number_text(lo)} <= {key.name} "
-                                 f"<= {_number_text(key.hi)}")
+            above = x > lo if key.lo_open else x >= lo
+            below = x < key.hi if key.hi_open else x <= key.hi
+            if not (above and below):
+                raise SceneError(f"{path}: {quote(v)} is not valid; need {_number_text(lo)} "
+                                 f"{'<' if key.lo_open else '<='} {key.name} {'<' if key.hi_open else '<='} "
+                                 f"{_number_text(key.hi)}")
         elif not (x > lo if key.lo_open else x >= lo):
             raise SceneError(f"{path}: {quote(v)} is not valid; need a number {'>' if key.lo_open else '>='} "
                              f"{_number_text(lo)}")
@@ -252,7 +264,8 @@ def array(path: str, v, shape: tuple, words: str | None = None) -> np.ndarray:
     if a.ndim and min(a.shape) == 0:
         raise SceneError(f"{path}: expected {words}, got an empty list")
     if not np.all(np.isfinite(a)):
-        raise SceneError(f"{path}: values must be finite")
+        index = "".join(f"[{int(i)}]" for i in np.argwhere(~np.isfinite(a))[0])
+        raise SceneError(f"{path}{index} is {float(a[~np.isfinite(a)][0])!r}; expected a finite number")
     return a
 
 
@@ -342,7 +355,7 @@ def check_value(path: str, v, key: Key, ctx: Context, entry: Mapping) -> Any:
     if t == "bool":
         return boolean(path, v)
     if t == "int":
-        return integer(path, v, int(key.lo))
+        return integer(path, v, int(key.lo), MAX_INT if key.hi is None else int(key.hi))
     if t == "number":
         x = real(path, v, key)
         return x if key.numeric else float(x)
@@ -412,6 +425,14 @@ def _symmetric(path: str, J: np.ndarray, what: str, rtol: float) -> None:
         i, j = np.unravel_index(np.argmax(np.abs(J - J.T)), J.shape)
         raise SceneError(f"{path}: the {what} must be symmetric; entry [{i}][{j}] = {float(J[i, j])!r} "
                          f"but [{j}][{i}] = {float(J[j, i])!r}")
+
+
+def _material(path, kind, e, p, s, ctx):
+    if kind == "lamina":
+        bound = math.sqrt(float(e["E1"]) / float(e["E2"]))
+        if not abs(float(e["nu12"])) < bound:
+            raise SceneError(f"{path}.nu12: {quote(float(e['nu12']))} is not valid; need |nu12| < "
+                             f"sqrt(E1 / E2) = {bound:.4g} (a positive-definite ply compliance)")
 
 
 def _laminate(path, variant, e, p, s, ctx):
@@ -545,8 +566,8 @@ def _load(path, kind, e, p, s, ctx):
                          f"is not supported")
 
 
-_RELATIONS = {"laminates": _laminate, "sections": _section, "beams": _beam, "joints": _joint,
-              "masses": _mass, "loads": _load}
+_RELATIONS = {"materials": _material, "laminates": _laminate, "sections": _section, "beams": _beam,
+              "joints": _joint, "masses": _mass, "loads": _load}
 
 
 def check_entry_relations(table: str, path: str, variant, values, params, struct, ctx) -> None:
@@ -601,7 +622,11 @@ def check_failure_output(struct: Mapping, params: Mapping) -> None:
 
 def time_steps(t_end: float, dt: float) -> int:
     """Number of time steps of a dynamic analysis, round(t_end / dt) (the solver's count,
-    :attr:`~beamjax.solvers.dynamic.DynamicSettings.n_steps`)."""
+    :attr:`~beamjax.solvers.dynamic.DynamicSettings.n_steps`); at most ``MAX_INT``."""
+    ratio = t_end / dt
+    if not ratio < MAX_INT:  # also inf
+        raise SceneError(f"analysis.dt: t_end / dt = {t_end!r} / {dt!r} = {ratio:.4g} time steps, more "
+                         f"than the {MAX_INT} that a run can count; need dt >= t_end / {MAX_INT}")
     return _dynamic.DynamicSettings(t_end=t_end, dt=dt).n_steps
 
 
@@ -615,3 +640,304 @@ def check_time_step(t_end: float, dt: float, every: int) -> int:
                          f"{t_end!r} / {dt!r}); the run would stop at t = {n // every * every * dt:.6g}. "
                          f"Choose an `every` that divides {n}, or change dt")
     return n
+
+
+# ----------------------------------------------------------------------------------------------
+# The size of the model against the machine
+# ----------------------------------------------------------------------------------------------
+
+#: Constraints of each joint kind (a hinge with an angle history is a driven hinge).
+JOINT_CONSTRAINTS = {cls.kind: cls.n_constraints for cls in (
+    _joints.Spherical, _joints.Hinge, _joints.Universal, _joints.Weld, _joints.Prismatic,
+    _joints.DrivenHinge)}
+#: ``beamjax check`` warns when the estimated memory exceeds this fraction of the available memory.
+MEMORY_WARNING = 0.5
+#: Working copies of one banded system matrix that a solve holds at its peak: the tangent, the
+#: mass, their LU factors and XLA's temporaries of assembling them (the element tangents and
+#: section matrices), counted in units of one band; measured (docs/performance.md, "Memory").
+BAND_COPIES = 12
+#: (chunk, B, 6) arrays that a compiled chunk of time steps holds at its peak (its stored states,
+#: velocities and accelerations, the loop's buffers, their copies on the way to the host); its
+#: length is ``[analysis] chunk`` whatever the number of steps; measured as BAND_COPIES.
+CHUNK_COPIES = 18
+#: (p, dofs) blocks that the modal subspace iteration holds at once (its iterates, their products
+#: with M and the shift-inverted operator, the Gram-Schmidt and Ritz copies, the mode shapes).
+SUBSPACE_COPIES = 12
+
+
+@dataclasses.dataclass(frozen=True)
+class Size:
+    """Size of a scene's model and the memory its solve needs (an estimate, in bytes).
+
+    Attributes:
+        nodes, elements, joints: of the model (N, E, J).
+        blocks: B = N + J blocks of 6 unknowns (one per node, one per joint's multipliers).
+        half_bandwidth: w, block half-bandwidth of the system matrices.
+        free_dofs: 6 N less the supported dofs and the joints' constraints.
+        steps: load or time steps the solver runs (0 for a modal analysis about the undeformed
+            state); stored: T, the steps kept in the results; stored_nodes: n, the nodes of the
+            ``[output]`` beams.
+        modes: m (modal analysis; else 0); subspace: p = min(max(2m, m + 8), 6B).
+        itemsize: f, bytes of a float (8; 4 with ``precision = "float32"``).
+        results, history, matrices, modal: the terms of the estimate (:func:`model_size`).
+    """
+
+    nodes: int
+    elements: int
+    joints: int
+    blocks: int
+    half_bandwidth: int
+    free_dofs: int
+    steps: int
+    stored: int
+    stored_nodes: int
+    modes: int
+    subspace: int
+    itemsize: int
+    results: int
+    history: int
+    matrices: int
+    modal: int
+
+    @property
+    def dofs(self) -> int:
+        """Unknowns of the system, 6 B (multipliers included)."""
+        return 6 * self.blocks
+
+    @property
+    def band(self) -> int:
+        """Bytes of one block-banded system matrix, B (2w + 1) 36 f."""
+        return self.blocks * (2 * self.half_bandwidth + 1) * 36 * self.itemsize
+
+    @property
+    def total(self) -> int:
+        return self.results + self.history + self.matrices + self.modal
+
+
+def _global_nodes(beams) -> dict:
+    """Beam name -> (first global node, number of nodes), nodes numbered beam after beam."""
+    out, first = {}, 0
+    for b in beams:
+        out[b["name"]] = (first, b["elements"] + 1)
+        first += b["elements"] + 1
+    return out
+
+
+def _half_bandwidth(beams, joint_nodes) -> int:
+    """The block half-bandwidth w of :func:`beamjax.model.build_model`, in O(J log J): each joint's
+    block follows the last node it couples (``joint_nodes``: (a or -1, b) global nodes)."""
+    last = [max(a, b) for a, b in joint_nodes]
+    order = sorted(last)
+    counts: dict = {}
+    rank = []
+    for m in last:
+        rank.append(counts.get(m, 0))
+        counts[m] = counts.get(m, 0) + 1
+
+    def node_block(i):
+        return i + bisect.bisect_left(order, i)
+
+    ends = set()
+    first = 0
+    for b in beams:
+        first += b["elements"] + 1
+        ends.add(first - 1)
+    w = 1
+    for m, c in counts.items():  # the element (m, m + 1) spans the joint blocks after node m
+        if m not in ends:
+            w = max(w, 1 + c)
+    for (a, b), m, r in zip(joint_nodes, last, rank):
+        low = min(a, b) if a >= 0 else b
+        w = max(w, node_block(m) + 1 + r - node_block(low))
+    return w
+
+
+def model_size(struct: Mapping, params: Mapping) -> Size:
+    """The size of the model of a parsed scene and the memory estimate of its solve.
+
+    With N nodes, J joints, B = N + J blocks, w the half-bandwidth, f the float size, n the nodes
+    and E_o the elements of the stored beams, T the stored steps, S the solver's steps, C the
+    joints' constraints (sum of n_c), m modes, p = min(max(2m, m + 8), 6B), and 4 bytes per
+    int32 (bytes):
+
+    * results (the arrays of :class:`~beamjax.results.Results`): T (f (6n + s + C) + 4) + 3 f n,
+      s = 4 scalars per step (time, strain and potential energy, residual; 5 with the kinetic
+      energy of a dynamic analysis); + 16 T E_o per ``[output] failure`` criterion (a float64
+      index, an int32 wall and ply); modal: + f m (1 + 6N) (frequencies, shapes);
+    * history (the states the solver keeps before they become results, with their stacked copy):
+      2 f (S + 1) 6 (N + J) for statics (every converged step) plus its stored steps before they
+      are stacked (the first term of results again), 2 f T (6B + 6N) for dynamics (the state and
+      velocity of every stored step); plus a chunk of outputs, 2 f 6B min(chunk, S) for statics
+      and ``CHUNK_COPIES`` f 6B chunk for dynamics (its compiled length);
+    * matrices: ``BAND_COPIES`` f B (2w + 1) 36, the working set of the banded tangent, mass and
+      their factors;
+    * modal: ``SUBSPACE_COPIES`` f p 6B + 4 f p² (the subspace iteration).
+    """
+    a, out = struct["analysis"], struct["output"]
+    kind = a["kind"]
+    f = 4 if a.get("precision", "float64") == "float32" else 8
+    beams = struct["beams"]
+    where = _global_nodes(beams)
+    N = sum(n for _, n in where.values())
+    E = sum(b["elements"] for b in beams)
+    nodes = {name: n for name, (_, n) in where.items()}
+
+    def node(ref):
+        beam, i = resolve_node(ref, nodes)
+        return where[beam][0] + i
+
+    joint_nodes, C = [], 0
+    for i, j in enumerate(struct["joints"]):
+        driven = j["kind"] == "driven_hinge" or "angle" in params["joints"].get(str(i), {})
+        C += JOINT_CONSTRAINTS["driven_hinge" if driven else j["kind"]]
+        ends = [-1 if r == "ground" else node(r) for r in (j["a"], j["b"])]
+        joint_nodes.append((min(ends), max(ends)) if -1 in ends else tuple(ends))
+    J = len(joint_nodes)
+    B = N + J
+    fixed: dict = {}
+    for s in struct["supports"]:
+        dofs = _model.DOF_NAMES if s["fix"] == "all" else s["fix"]
+        fixed.setdefault(node(s["at"]), set()).update(dofs)
+    free = 6 * N - sum(len(d) for d in fixed.values()) - C
+    w = _half_bandwidth(beams, joint_nodes)
+
+    stored_beams = out.get("beams", tuple(b["name"] for b in beams))
+    n_out = sum(nodes[b] for b in stored_beams)
+    e_out = sum(nodes[b] - 1 for b in stored_beams)
+    every = out.get("every", 1)
+    steps = a.get("steps", _static.StaticSettings.__dataclass_fields__["steps"].default)
+    chunk_default = (_dynamic.DynamicSettings if kind == "dynamic" else _static.StaticSettings
+                     ).__dataclass_fields__["chunk"].default
+    chunk = a.get("chunk", chunk_default)
+    m = p = 0
+    if kind == "static":
+        S, T = steps, steps // every + 1 + (steps % every != 0)
+        history = 2 * f * (S + 1) * 6 * (N + J)
+    elif kind == "dynamic":
+        S = time_steps(a["t_end"], float(params["analysis"]["dt"]))
+        T = S // every + 1
+        history = 2 * f * T * (6 * B + 6 * N)
+    else:
+        m = a.get("modes", DEFAULT_MODES)
+        p = min(max(2 * m, m + 8), 6 * B)
+        S = steps if a.get("about", "undeformed") == "static" else 0
+        T = 1 if S else 0
+        history = 2 * f * (S + 1) * 6 * (N + J) if S else 0
+    if kind == "dynamic":
+        history += CHUNK_COPIES * f * 6 * B * chunk
+    else:
+        history += 2 * f * 6 * B * min(chunk, S)
+    scalars = 5 if kind == "dynamic" else 4
+    per_step = f * (6 * n_out + scalars + C) + 4
+    if kind == "static":
+        history += T * per_step  # the stored steps one by one, before they are stacked
+    results = T * per_step + 3 * f * n_out
+    results += 16 * T * e_out * len(out.get("failure", ()))
+    if kind == "modal":
+        results += f * m * (1 + 6 * N)
+    band = B * (2 * w + 1) * 36 * f
+    modal = SUBSPACE_COPIES * f * p * 6 * B + 4 * f * p * p if kind == "modal" else 0
+    return Size(nodes=N, elements=E, joints=J, blocks=B, half_bandwidth=w, free_dofs=free, steps=S,
+                stored=T, stored_nodes=n_out, modes=m, subspace=p, itemsize=f, results=results,
+                history=history, matrices=BAND_COPIES * band, modal=modal)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new process: ``MemAvailable`` of /proc/meminfo where there
+    is one, else the physical memory (``os.sysconf``); None when neither is known."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def memory_text(n: float) -> str:
+    """Bytes in words: "512 B", "3.2 MB", "1.5 GB", "2.1 TB" (powers of 1000)."""
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} B"
+
+
+def _largest_beam(struct: Mapping) -> int:
+    return max(range(len(struct["beams"])), key=lambda k: struct["beams"][k]["elements"])
+
+
+def _size_terms(struct: Mapping, params: Mapping, size: Size) -> str:
+    """The terms of the estimate, each with the keys that set it."""
+    a = struct["analysis"]
+    i = _largest_beam(struct)
+    largest = f"beams.{i}.elements = {struct['beams'][i]['elements']}"
+    if a["kind"] == "dynamic":
+        steps = f"analysis.dt = {float(params['analysis']['dt'])!r}, t_end = {a['t_end']!r}"
+    else:
+        steps = f"analysis.steps = {size.steps}"
+    terms = [f"stored results {memory_text(size.results)} ({size.stored:,} steps x "
+             f"{size.stored_nodes:,} nodes)",
+             f"solver states {memory_text(size.history)} ({size.steps:,} steps: {steps})",
+             f"matrices {memory_text(size.matrices)} ({size.dofs:,} unknowns, half-bandwidth "
+             f"{size.half_bandwidth}; the largest beam: {largest})"]
+    if size.modal:
+        terms.append(f"subspace iteration {memory_text(size.modal)} ({size.subspace:,} vectors for "
+                     f"analysis.modes = {size.modes})")
+    return ", ".join(terms)
+
+
+def _memory_key(struct: Mapping, size: Size) -> tuple[str, str]:
+    """(key path, advice) of the term that dominates the memory estimate."""
+    kind = struct["analysis"]["kind"]
+    steps_key = "analysis.dt" if kind == "dynamic" else "analysis.steps"
+    by_term = {"steps": size.results + size.history, "elements": size.matrices, "modes": size.modal}
+    term = max(by_term, key=by_term.get)
+    if term == "modes":
+        return "analysis.modes", "ask for fewer modes"
+    if term == "steps":
+        return steps_key, ("store fewer steps (a larger [output] every) or fewer beams ([output] "
+                           "beams), or take fewer steps" + (" (a larger dt)" if kind == "dynamic" else ""))
+    return f"beams.{_largest_beam(struct)}.elements", "use fewer elements (beams.<i>.elements)"
+
+
+def check_size(struct: Mapping, params: Mapping, available: int | None = None) -> tuple[Size, list]:
+    """Refuse what cannot run; return (:class:`Size`, warnings).
+
+    Refused (:class:`SceneError`): ``modes`` above the free degrees of freedom; an estimated
+    memory (:func:`model_size`) above ``available`` (default :func:`available_memory`).
+    Warnings (strings, each starting with its key path): more than
+    :data:`~beamjax.scene.schema.STEP_WARNING` load or time steps; an estimate above
+    :data:`MEMORY_WARNING` of the available memory.
+    """
+    size = model_size(struct, params)
+    a = struct["analysis"]
+    if a["kind"] == "modal" and size.modes > size.free_dofs:
+        fixed = 6 * size.nodes - size.free_dofs
+        valid = (f"need 1 <= modes <= {size.free_dofs}" if size.free_dofs >= 1 else
+                 "the model has no free degree of freedom left to vibrate")
+        raise SceneError(f"analysis.modes: {size.modes} is more than the {size.free_dofs} free degrees of "
+                         f"freedom of this model ({size.nodes} nodes x 6 = {6 * size.nodes}, less "
+                         f"{fixed} supported or constrained by joints); {valid}")
+    available = available_memory() if available is None else available
+    warnings = []
+    if available is not None and size.total > MEMORY_WARNING * available:
+        key, advice = _memory_key(struct, size)
+        need = (f"{key}: the solve needs an estimated {memory_text(size.total)} of memory "
+                f"({_size_terms(struct, params, size)}), more than")
+        if size.total > available:
+            raise SceneError(f"{need} the {memory_text(available)} available on this machine; {advice}")
+        warnings.append(f"{need} {MEMORY_WARNING:.0%} of the {memory_text(available)} available on this "
+                        f"machine; {advice}")
+    if size.steps > STEP_WARNING:
+        if a["kind"] == "dynamic":
+            warnings.append(f"analysis.dt: {size.steps:,} time steps (t_end / dt = {a['t_end']!r} / "
+                            f"{float(params['analysis']['dt'])!r}), more than {STEP_WARNING:,}: the "
+                            f"run will be long; a larger dt or a shorter t_end shortens it")
+        else:
+            warnings.append(f"analysis.steps: {size.steps:,} load steps, more than {STEP_WARNING:,}: "
+                            f"the run will be long; fewer steps shorten it")
+    return size, warnings

@@ -107,6 +107,10 @@ def _list_of_tables(key: str, data: Mapping) -> list:
 def parse(data: Mapping) -> tuple[dict, dict]:
     """Validate a scene dict; return (numeric params as NumPy arrays, static structure).
 
+    Besides every key, the size of the model is checked (:func:`beamjax.scene.checks.check_size`):
+    ``modes`` above the free degrees of freedom and an estimated memory above the machine's are
+    refused here, before anything is built or compiled.
+
     ``params[table]`` is a dict for every table but ``output``: named entries by name, list entries
     by their index as a string. ``structure[table]`` is a dict (named tables), a list (list tables),
     a dict (``analysis``, ``output``) or whether the table is given (``gravity``).
@@ -149,6 +153,7 @@ def parse(data: Mapping) -> tuple[dict, dict]:
     a = struct["analysis"]
     if a["kind"] == "dynamic":
         checks.check_time_step(a["t_end"], float(params["analysis"]["dt"]), struct["output"].get("every", 1))
+    checks.check_size(struct, params)  # modes against the free dofs, memory against the machine's
     return params, struct
 
 
@@ -160,8 +165,10 @@ def read(source) -> Mapping:
                 return tomllib.load(f)
         except FileNotFoundError:
             raise SceneError(f"{os.fspath(source)}: no such scene file") from None
-        except tomllib.TOMLDecodeError as e:
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise SceneError(f"{os.fspath(source)}: not valid TOML: {e}") from None
+        except OSError as e:  # a folder, no permission, ...
+            raise SceneError(f"{os.fspath(source)}: cannot read the scene file ({e.strerror or e})") from None
     if isinstance(source, Mapping):
         return source
     raise SceneError(f"scene: expected a path to a TOML file or a dict, got {type(source).__name__}")

@@ -26,7 +26,11 @@ from ..solvers import dynamic as _dynamic
 from ..solvers import newton as _newton
 from ..solvers import static as _static
 
-__all__ = ["Key", "Variant", "Table", "SCHEMA", "TOP", "TYPES", "table", "markdown", "numeric_paths"]
+__all__ = ["Key", "Variant", "Table", "SCHEMA", "TOP", "TYPES", "MAX_INT", "STEP_WARNING", "table",
+           "markdown", "numeric_paths"]
+
+#: The largest value of an integer key: counts index int32 arrays in the solvers.
+MAX_INT = 2**31 - 1
 
 # The value types of a key. Each has one checker in beamjax.scene.checks and the words below.
 TYPES = {
@@ -64,7 +68,9 @@ class Key:
         default: the value used when the key is absent (documentation text when it is not a plain
             value); None when there is none.
         choices: valid strings of a ``choice`` key (or of the elements of a ``dofs`` list).
-        lo, hi, lo_open: the valid range of a number (``lo < x`` when lo_open, else ``lo <= x``).
+        lo, hi, lo_open, hi_open: the valid range of a number (``lo < x`` when lo_open, else
+            ``lo <= x``; ``x < hi`` when hi_open, else ``x <= hi``); of an ``int`` key, ``hi`` is
+            at most :data:`MAX_INT`.
         numeric: a numeric input (a leaf of ``Scene.params``); otherwise structure.
         ref: the table a ``ref`` / ``refs`` / ``ref_or_refs`` name refers to.
         table: the keys of an inline ``table``.
@@ -83,6 +89,7 @@ class Key:
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False
+    hi_open: bool = False
     numeric: bool = False
     ref: str = ""
     table: "Table | None" = None
@@ -179,7 +186,8 @@ def _default(settings, name):
 _LENGTH = dict(type="number", unit="m", numeric=True, lo=0.0, lo_open=True)
 _POSITIVE = dict(lo=0.0, lo_open=True)
 _NONNEG = dict(lo=0.0)
-_PA = dict(type="number", unit="Pa", numeric=True)  # ranges checked when the material is built
+_PA = dict(type="number", unit="Pa", numeric=True)
+_MODULUS = dict(_PA, **_POSITIVE)  # the Poisson ratios' ranges are checked with their entry
 
 _WIDTH = Key("width", doc="Width of the section along E2 (midline dimension of a thin-walled section).",
              **_LENGTH)
@@ -251,13 +259,16 @@ _MATERIAL_STRENGTH = Key("strength", "table", "Strengths of the material, needed
 _STATIC = _static.StaticSettings
 _DYNAMIC = _dynamic.DynamicSettings
 DEFAULT_MODES = 6
+#: More load or time steps than this draw a warning from ``beamjax check`` (about an hour of
+#: solving for a small model at a few milliseconds per step).
+STEP_WARNING = 1_000_000
 _KIND_DOC = 'The analysis: "static" (load steps from 0 to 1), "dynamic" (generalized-alpha time ' \
             'integration) or "modal" (natural frequencies and mode shapes).'
 _COMMON = (
     Key("tolerance", "number", "Newton target of the relative residual ||r|| / (||f_ext|| + "
         "||reactions|| + ||inertia||).", numeric=True,
         default=f"{_default(_STATIC, 'tolerance')!r} (static, modal), "
-                f"{_default(_DYNAMIC, 'tolerance')!r} (dynamic)", **_POSITIVE),
+                f"{_default(_DYNAMIC, 'tolerance')!r} (dynamic)", hi=1.0, hi_open=True, **_POSITIVE),
     Key("max_iterations", "int", "Newton iterations of a step before the step is cut.", lo=1,
         default=f"{_default(_STATIC, 'max_iterations')} (static, modal), "
                 f"{_default(_DYNAMIC, 'max_iterations')} (dynamic)"),
@@ -270,7 +281,8 @@ _COMMON = (
         default="analytic"),
 )
 _STEPS = Key("steps", "int", "Load steps from load factor 0 to 1 (static; the static state of a "
-             "modal analysis about it).", lo=1, default=_default(_STATIC, "steps"))
+             f"modal analysis about it); more than {STEP_WARNING:,} steps draw a warning from "
+             "`beamjax check`.", lo=1, default=_default(_STATIC, "steps"))
 _MAX_CUTS = Key("max_cuts", "int", "Consecutive halvings of a failing load or time step before the "
                 "run stops.", lo=0,
                 default=f"{_default(_STATIC, 'max_cuts')} (static, modal), "
@@ -307,21 +319,22 @@ SCHEMA = (
     Table("materials", "named", "Materials by name: orthotropic plies (\"lamina\") or isotropic "
           "materials.", tag="kind", tag_doc="Material model.", variants=(
               Variant("lamina", "An orthotropic ply, in its principal axes (1 along the fibres).", keys=(
-                  Key("E1", doc="Young's modulus along the fibres.", **_PA),
-                  Key("E2", doc="Young's modulus across the fibres.", **_PA),
-                  Key("G12", doc="In-plane shear modulus.", **_PA),
+                  Key("E1", doc="Young's modulus along the fibres.", **_MODULUS),
+                  Key("E2", doc="Young's modulus across the fibres.", **_MODULUS),
+                  Key("G12", doc="In-plane shear modulus.", **_MODULUS),
                   Key("nu12", "number", "Major Poisson ratio (|nu12| < sqrt(E1/E2)).", numeric=True),
-                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True),
+                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True, **_POSITIVE),
                   Key("G13", doc="Transverse shear modulus in the 1-3 plane.", default="G12",
-                      **_PA),
+                      **_MODULUS),
                   Key("G23", doc="Transverse shear modulus in the 2-3 plane.", default="G13",
-                      **_PA),
+                      **_MODULUS),
                   _MATERIAL_STRENGTH),
                   required=("E1", "E2", "G12", "nu12", "density")),
               Variant("isotropic", "An isotropic material (G = E / (2 (1 + nu))).", keys=(
-                  Key("E", doc="Young's modulus.", **_PA),
-                  Key("nu", "number", "Poisson ratio (-1 < nu < 0.5).", numeric=True),
-                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True),
+                  Key("E", doc="Young's modulus.", **_MODULUS),
+                  Key("nu", "number", "Poisson ratio.", numeric=True, lo=-1.0, lo_open=True, hi=0.5,
+                      hi_open=True),
+                  Key("density", "number", "Mass density.", unit="kg/m^3", numeric=True, **_POSITIVE),
                   _MATERIAL_STRENGTH),
                   required=("E", "nu", "density"))),
           example='[materials.eglass]\nkind = "lamina"\nE1 = 53.78e9\nE2 = 17.93e9\nG12 = 8.96e9\n'
@@ -349,7 +362,7 @@ SCHEMA = (
               Variant("tube", "A circular tube, approximated by a regular polygon of flat walls.", keys=(
                   Key("radius", doc="Midline radius.", **_LENGTH),
                   Key("laminate", "ref", "The laminate of the wall.", ref="laminates"),
-                  Key("n_sides", "int", "Number of flat walls.", lo=3, default=64)) + _THIN,
+                  Key("n_sides", "int", "Number of flat walls.", lo=3, hi=10_000, default=64)) + _THIN,
                   required=("radius", "laminate")),
               Variant("I", "An open I-section: two flanges of `width` and a web of `height`.", keys=(
                   _WIDTH, _HEIGHT, _LAMINATE_ALL,
@@ -477,7 +490,9 @@ SCHEMA = (
                       "steps of dt.", keys=_COMMON + (
                   Key("t_end", "number", "End time; structure (it fixes the number of steps).", unit="s",
                       needs="a dynamic analysis needs t_end and dt", **_POSITIVE),
-                  Key("dt", "number", "Time step (dt <= t_end).", unit="s", numeric=True,
+                  Key("dt", "number", "Time step (dt <= t_end); more than "
+                      f"{STEP_WARNING:,} steps round(t_end / dt) draw a warning from `beamjax check`.",
+                      unit="s", numeric=True,
                       needs="a dynamic analysis needs t_end and dt", **_POSITIVE),
                   Key("rho_inf", "number", "Spectral radius at infinite frequency of generalized-alpha "
                       "(numerical damping of the highest frequencies).", numeric=True,
@@ -491,7 +506,9 @@ SCHEMA = (
                       choices=_newton.NEWTON_METHODS, default=_default(_DYNAMIC, "newton")),
                   _LUMPED, _MAX_CUTS), required=("t_end", "dt")),
               Variant("modal", "Natural frequencies and mass-normalised mode shapes.", keys=_COMMON + (
-                  Key("modes", "int", "Number of modes.", lo=1, default=DEFAULT_MODES),
+                  Key("modes", "int", "Number of modes, at most the free degrees of freedom (6 per "
+                      "node, less the supported ones and the joints' constraints); rigid-body modes "
+                      "count, at 0 Hz.", lo=1, default=DEFAULT_MODES),
                   Key("about", "choice", 'Modes about the reference state at load factor 0 '
                       '("undeformed") or about the static equilibrium at load factor 1 ("static").',
                       choices=("undeformed", "static"), default="undeformed"),
@@ -559,7 +576,7 @@ def _valid_text(k: Key) -> str:
             ', `"ground"`' if k.type == "node_or_ground" else "")
     if k.lo is not None:
         if k.hi is not None:
-            return f"{k.lo:g} ≤ x ≤ {k.hi:g}"
+            return f"{k.lo:g} {'<' if k.lo_open else '≤'} x {'<' if k.hi_open else '≤'} {k.hi:g}"
         return f"{'>' if k.lo_open else '≥'} {k.lo:g}"
     return ""
 
@@ -625,6 +642,16 @@ the offending value and names the valid values (`beamjax check SCENE.toml` print
   whose entries are addressed by their 0-based index (`loads.0.value`).
 * `scene.to_toml()` writes a scene back (with its current numeric values); loading the text gives
   the same scene.
+""" + f"""\
+* **Size**: `load_scene` (so `beamjax check` and `beamjax run`, before anything is built or
+  compiled) also refuses what cannot run: `[analysis] modes` above the free degrees of freedom (6
+  per node, less the supported dofs and the joints' constraints), a count above {MAX_INT}, and a
+  model whose estimated memory exceeds what the machine has available (`MemAvailable` of
+  /proc/meminfo). The estimate (`Scene.size()`; its formula in `beamjax.scene.checks.model_size`)
+  adds the stored results, the states the solver keeps, the banded matrices and the modal subspace;
+  the message gives each term with the keys that set it. `beamjax check` warns (on stderr, exit
+  status 0) about more than {STEP_WARNING:,} load or time steps and about an estimate above half of
+  the available memory.
 """
 
 

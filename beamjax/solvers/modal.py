@@ -65,7 +65,7 @@ from ..linalg import band_factor, band_matvec, band_solve
 from .status import RESULTS, ROUNDOFF, SUCCESS, SolverResult, code, from_code
 
 __all__ = ["EigenSolution", "ModalSolution", "band_eigenpairs", "band_eigensolve", "default_subspace",
-           "modal_analysis", "stiffness_mass_scale", "SHIFT_EXPONENT", "RIGID_EXPONENT"]
+           "modal_analysis", "stiffness_mass_scale", "SHIFT_EXPONENT", "RIGID_NOISE"]
 
 #: A block vector whose M-norm after M-orthogonalisation against the previous ones falls below
 #: this fraction of its original M-norm counts as linearly dependent (dropped).
@@ -87,10 +87,12 @@ STALL_NOISE = 10.0
 #: below the elastic eigenvalues of interest, far above the round-off of a rigid-body eigenvalue
 #: (about ``eps Lambda``); ``cond(K + sigma M)`` is about ``eps**-SHIFT_EXPONENT``.
 SHIFT_EXPONENT = 0.5
-#: An eigenvalue ``|omega^2| <= eps**RIGID_EXPONENT * Lambda`` (1.8e-12 Lambda in float64: the
-#: round-off of zero, a thousand times ``eps Lambda``, and a millionth of the shift) is a rigid-body
-#: (or mechanism) mode: its frequency is reported as exactly 0 and flagged.
-RIGID_EXPONENT = 0.75
+#: An eigenvalue ``|omega^2| <= RIGID_NOISE * eps * Lambda`` (2.2e-13 Lambda in float64; the
+#: rigid-body eigenvalues of free beams and hinged chains scatter by 0.01 to 0.1 ``eps Lambda``,
+#: measured) is zero to round-off: a rigid-body (or mechanism) mode, its frequency reported as
+#: exactly 0 and flagged. An elastic mode below it cannot be resolved in the float type anyway
+#: (a mesh far too fine for its slenderness: L/h above about 1e4 for a slender beam in float64).
+RIGID_NOISE = 1000.0
 
 
 class EigenSolution(SolverResult):
@@ -390,7 +392,7 @@ class ModalSolution(SolverResult):
         eigenvalues: (m,) ω² (rad²/s²), differentiable.
         shapes: (m, n_nodes, 6) mass-normalised mode shapes [u, θ] per node.
         rigid_body: (m,) bool, the rigid-body (and mechanism) modes: ω² at the round-off of zero
-            (``|ω²| <= eps**RIGID_EXPONENT`` times the model's stiffness-to-mass scale).
+            (``|ω²| <= RIGID_NOISE eps`` times the model's stiffness-to-mass scale).
         shift: () the σ of the factored ``K + σ M`` (rad²/s²).
         status, iterations, factorizations, residual: of the eigen-solver (`EigenSolution`).
     """
@@ -466,7 +468,7 @@ def modal_analysis(model, n_modes: int, z=None, t=1.0, k=None, n_iterations: int
     sol = band_eigensolve(K, M, n_modes, n_iterations=n_iterations, shift=-sigma, tol=tol)
     shapes = sol.modes.reshape(n_modes, model.n_blocks, 6)[:, model.node_block.array]
     lam = sol.eigenvalues
-    rigid = jnp.abs(lam) <= eps**RIGID_EXPONENT * scale
+    rigid = jnp.abs(lam) <= RIGID_NOISE * eps * scale
     zero = rigid | (lam <= 0.0)  # the square root only of positive ω² (finite derivatives)
     omega = jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, lam)))
     return ModalSolution(frequencies=omega / (2 * jnp.pi), eigenvalues=lam, shapes=shapes,

@@ -362,12 +362,12 @@ _DELETE = object()
 
 # (path to change, new value, expected start of the message, further expected text)
 INVALID = [
-    ("foo", 1, "foo: unknown key \"foo\" at the top level; valid keys are: title, materials", ""),
+    ("foo", 1, "foo: unknown key \"foo\" at the top level; valid keys are: title, ", "materials, laminates"),
     ("sections.box.torsion", "flo",
      'sections.box.torsion: "flo" is not valid; choose one of "flow", "warping", "paper"', ""),
     ("sections.box.widht", 1.0, 'sections.box.widht: unknown key "widht" in [sections.box]; '
      "valid keys are: shape, width, height, laminate, walls, torsion", ""),
-    ("sections.box.width", "1", "sections.box.width: expected a number, got a string", ""),
+    ("sections.box.width", "1", 'sections.box.width: expected a number, got the string "1"', ""),
     ("sections.box.width", -1.0, "sections.box.width: -1.0 is not valid; need a number > 0", ""),
     ("sections.box.shape", "oval", 'sections.box.shape: "oval" is not valid; choose one of "box"',
      '"matrix"'),
@@ -388,8 +388,13 @@ INVALID = [
     ("materials.steel.E1", 1.0, 'materials.steel.E1: unknown key "E1" in [materials.steel]; valid '
      "keys are: kind, E, nu, density", ""),
     ("materials.eglass.E2", _DELETE, "materials.eglass.E2: missing required value", ""),
-    ("materials.eglass.E1", -1.0, "materials.eglass: Lamina.E1 = -1.0 is invalid", ""),
-    ("materials.eglass.nu12", 3.0, "materials.eglass: Lamina.nu12 = 3.0 is invalid", "sqrt(E1/E2)"),
+    ("materials.eglass.E1", -1.0, "materials.eglass.E1: -1.0 is not valid; need a number > 0", ""),
+    ("materials.eglass.density", 0.0, "materials.eglass.density: 0.0 is not valid; need a number > 0", ""),
+    ("materials.eglass.nu12", 3.0, "materials.eglass.nu12: 3.0 is not valid; need |nu12| < sqrt(E1 / E2) "
+     "= 1.732", ""),
+    ("materials.steel.nu", 0.5, "materials.steel.nu: 0.5 is not valid; need -1 < nu < 0.5", ""),
+    ("materials.eglass.G23", float("nan"), "materials.eglass.G23: nan is not valid; need a finite number",
+     ""),
     ("sections.bar.material", "eglass", "sections.bar.material: a rectangle needs an isotropic "
      "material", ""),
     ("sections.given.classical", {"EA": 1.0}, "sections.given.classical.GA2: missing required value",
@@ -467,7 +472,6 @@ INVALID = [
      "shape (1, 3)"),
     ("loads.0.history", [[0, 0], [1, 1], [0.5, 2]], "loads.0.history: t must increase strictly; "
      "row 2 has t = 0.5 after t = 1.0", ""),
-    ("loads.0.follower", "yes", "loads.0.follower: expected true or false", ""),
     ("loads.2.at", "upper:end", 'loads.2.at: unknown key "at" in [loads.2]', "beam"),
     ("loads.2.follower", True, "loads.2.follower: a distributed_force is a dead load", ""),
     ("loads.1.beam", "upper", 'loads.1.beam: unknown key "beam"', ""),
@@ -484,7 +488,18 @@ INVALID = [
      "tolerance, max_iterations, precision, quadrature, tangent, steps, max_cuts", ""),
     ("analysis.steps", 0, "analysis.steps: 0 is not valid; need an integer >= 1", ""),
     ("analysis.steps", 2.5, "analysis.steps: expected an integer >= 1, got 2.5", ""),
-    ("analysis.tolerance", 0.0, "analysis.tolerance: 0.0 is not valid; need a number > 0", ""),
+    ("analysis.tolerance", 0.0, "analysis.tolerance: 0.0 is not valid; need 0 < tolerance < 1", ""),
+    ("analysis.tolerance", 1.0, "analysis.tolerance: 1.0 is not valid; need 0 < tolerance < 1", ""),
+    ("analysis.steps", "10", 'analysis.steps: expected an integer >= 1, got the string "10"', ""),
+    ("analysis.steps", 2**31, "analysis.steps: 2147483648 is not valid; need an integer <= 2147483647", ""),
+    ("beams.0.elements", 10**40, "beams.0.elements: an integer of 41 digits is not valid; need an integer "
+     "<= 2147483647", ""),
+    ("sections.pipe.n_sides", 10**6, "sections.pipe.n_sides: 1000000 is not valid; need an integer <= 10000",
+     ""),
+    ("loads.0.value", [1.0, float("inf"), 3.0], "loads.0.value[1] is inf; expected a finite number", ""),
+    ("beams.0.points", [[0, 0, 0], [1, float("nan"), 0]], "beams.0.points[1][1] is nan; expected a finite "
+     "number", ""),
+    ("loads.0.follower", "yes", 'loads.0.follower: expected true or false, got the string "yes"', ""),
     ("output.every", 0, "output.every: 0 is not valid; need an integer >= 1", ""),
     ("output.beams", ["upper", "tail"], 'output.beams.1: "tail" is not a defined beam', ""),
     ("output.format", "vtk", 'output.format: unknown key "format" in [output]; valid keys are: '
@@ -783,3 +798,97 @@ def test_traced_beam_geometry_equals_the_eager_one_and_has_derivatives():
     g = jax.jit(jax.jacfwd(lambda e: scene.set("beams.0.e2", e).build_model().triads))(
         jnp.array([0.0, 0.0, 1.0]))
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# The size of the model: what cannot run is refused before anything is built
+# ----------------------------------------------------------------------------------------------
+
+
+def test_size_is_the_built_models():
+    """Nodes, blocks, half-bandwidth, free dofs and the band of the parsed scene are those of the
+    model it builds, with joints of every kind and one between far nodes (a wide band)."""
+    d = cheap(full_dict())
+    d["joints"] += [{"kind": "spherical", "a": "upper:start", "b": "bend:end"},
+                    {"kind": "weld", "a": "upper:3", "b": "ground"},
+                    {"kind": "prismatic", "a": "upper:5", "b": "bend:2", "axis": [1, 0, 0]},
+                    {"kind": "hinge", "a": "upper:7", "b": "upper:8", "axis": [0, 1, 0]}]
+    scene = load_scene(d)
+    size = scene.size()
+    model = jax.eval_shape(scene.build_model)  # its layout and shapes, nothing computed
+    assert (size.nodes, size.elements, size.joints, size.blocks, size.half_bandwidth) == (
+        model.n_nodes, model.n_elements, model.n_joints, model.n_blocks, model.w)
+    assert model.w > 10  # upper:start and bend:end are 23 nodes apart
+    first = {name: start for name, start, _ in model.beam_ranges}
+    fixed = {(first[s.at[0]] + s.at[1], dof) for s in scene.supports() for dof in s.dofs}
+    constraints = sum(j.n_constraints for j in model.joints)
+    assert size.free_dofs == 6 * model.n_nodes - len(fixed) - constraints
+    band = jax.eval_shape(lambda sc: sc.build_model().mass_band(jnp.zeros((model.n_nodes, 6))), scene)
+    assert size.band == band.size * band.dtype.itemsize
+
+
+def test_memory_estimate_refuses_and_warns_with_the_numbers(monkeypatch):
+    from beamjax.scene import checks
+
+    d = cheap(full_dict())
+    size = load_scene(d).size()
+    # by hand: 24 nodes (15 + 9), 2 joints (a driven hinge, 6 constraints; a universal, 4): 26
+    # blocks, half-bandwidth 2 (the element after node 15 spans the hinge's block); 3 of the 5
+    # load-factor states stored (every 2), the 15 nodes of "upper"
+    assert (size.nodes, size.blocks, size.half_bandwidth, size.free_dofs) == (24, 26, 2, 144 - 9 - 10)
+    assert size.results == 3 * (8 * (6 * 15 + 4 + 10) + 4) + 3 * 8 * 15 == 2868
+    # the solver's 5 states of 26 blocks, twice (kept, stacked), a chunk of 4 outputs, the stored steps
+    assert size.history == 2 * 8 * 5 * 6 * 26 + 12 * 8 * 26 * 4 + 2508 == 24972
+    assert size.matrices == checks.BAND_COPIES * 26 * 5 * 36 * 8
+    assert size.total == 2868 + 24972 + checks.BAND_COPIES * 37440
+    terms = (f"stored results 2.87 kB (3 steps x 15 nodes), solver states 25 kB (4 steps: "
+             f"analysis.steps = 4), matrices {checks.memory_text(size.matrices)} (156 unknowns, "
+             f"half-bandwidth 2; the largest beam: beams.0.elements = 14)")
+    monkeypatch.setattr(checks, "available_memory", lambda: size.total - 1)
+    with pytest.raises(SceneError) as info:
+        load_scene(d)
+    assert str(info.value) == (f"beams.0.elements: the solve needs an estimated "
+                               f"{checks.memory_text(size.total)} of memory ({terms}), more than the "
+                               f"{checks.memory_text(size.total - 1)} available on this machine; use "
+                               f"fewer elements (beams.<i>.elements)")
+    monkeypatch.setattr(checks, "available_memory", lambda: int(1.5 * size.total))
+    assert load_scene(d).warnings() == [
+        f"beams.0.elements: the solve needs an estimated {checks.memory_text(size.total)} of memory "
+        f"({terms}), more than 50% of the {checks.memory_text(1.5 * size.total)} available on this "
+        f"machine; use fewer elements (beams.<i>.elements)"]
+    monkeypatch.setattr(checks, "available_memory", lambda: 3 * size.total)
+    assert load_scene(d).warnings() == []
+    assert checks.memory_text(999) == "999 B" and checks.memory_text(2.5e9) == "2.5 GB"
+
+
+def test_too_many_steps_and_modes_are_refused_before_anything_is_built():
+    d = cheap(full_dict())
+    d["analysis"] = {"kind": "modal", "modes": 126}
+    with pytest.raises(SceneError, match=r"^analysis.modes: 126 is more than the 125 free degrees of "
+                                         r"freedom of this model \(24 nodes x 6 = 144, less 19 supported "
+                                         r"or constrained by joints\); need 1 <= modes <= 125$"):
+        load_scene(d)
+    d["analysis"]["modes"] = 125
+    assert load_scene(d).modes == 125
+    d["analysis"] = {"kind": "dynamic", "t_end": 1e300, "dt": 1e-300}
+    d["output"] = {}
+    with pytest.raises(SceneError, match=r"^analysis.dt: t_end / dt = 1e\+300 / 1e-300 = inf time steps, "
+                                         r"more than the 2147483647 that a run can count"):
+        load_scene(d)
+    d["analysis"] = {"kind": "dynamic", "t_end": 2.0, "dt": 1e-9}  # 2e9 stored steps of 24 nodes
+    with pytest.raises(SceneError, match=r"^analysis.dt: the solve needs an estimated [\d.]+ TB of memory "
+                                         r"\(stored results [\d.]+ TB \(2,000,000,001 steps x 24 nodes\), "
+                                         r"solver states [\d.]+ TB \(2,000,000,000 steps: analysis.dt = "
+                                         r"1e-09, t_end = 2.0\)"):
+        load_scene(d)
+    d["analysis"] = {"kind": "static", "steps": 10}
+    d["beams"][0]["elements"] = 10**9
+    with pytest.raises(SceneError, match=r"^beams.0.elements: the solve needs an estimated [\d.]+ TB of "
+                                         r"memory .*1,000,000,010 nodes"):
+        load_scene(d)
+    d["beams"][0]["elements"] = 14
+    d["analysis"] = {"kind": "static", "steps": 2_000_000}
+    d["output"] = {"every": 1_000_000}
+    assert load_scene(d).warnings() == [
+        "analysis.steps: 2,000,000 load steps, more than 1,000,000: the run will be long; fewer steps "
+        "shorten it"]

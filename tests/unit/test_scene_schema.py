@@ -176,6 +176,12 @@ TYPE_ERRORS = [
     (("laminates", "skin", "angles"), [0, "0", 0, 0], 'laminates.skin.angles[1] is the string "0"; '
                                                      "expected a number"),
     (("laminates", "skin", "angles"), ["0"], 'laminates.skin.angles[0] is the string "0"; expected a number'),
+    (("laminates", "skin", "angles"), ["0", 90], 'laminates.skin.angles[0] is the string "0"; expected a '
+                                                 "number"),
+    (("laminates", "skin", "angles"), [0, float("nan")], "laminates.skin.angles[1] is nan; expected a "
+                                                         "finite number"),
+    (("beams", 0, "elements"), "4", 'beams.0.elements: expected an integer >= 1, got the string "4"'),
+    (("beams", 0, "name"), 7, "beams.0.name: expected a string, got a number"),
     (("beams", 0, "points"), [[0, 0, 0], [1, 0, True]], "beams.0.points[1][2] is the boolean true; "
                                                        "expected a number"),
     (("sections", "given", "inertia"), [[1, 0, 0], [0, {"a": 1}, 0], [0, 0, 1]],

@@ -12,7 +12,13 @@ References, all computed here independently of beamjax:
 * torsion: ω = (π / 2L) √(GJ / J11) (GJ = 𝔻_55, J11 the polar rotary inertia per length).
 * pre-load: Rayleigh's quotient with the exact clamped-free Euler–Bernoulli mode φ gives
   ω² = ω0² (1 + c P L² / EI), c = ∫φ'² / (L² ∫φ''²) (computed here by quadrature, c = 0.37596).
+* free structures: a free-free slender bar has six rigid-body modes at 0 Hz, then the free-free
+  Euler–Bernoulli frequencies (βL = 4.7300, 7.8532: cos βL cosh βL = 1); the hinged bi-pendulum
+  of examples/bipendulum.toml has two swing modes at 0 Hz, each a rigid rotation of every link
+  about its hinge.
 """
+
+import tomllib
 
 import jax.numpy as jnp
 import numpy as np
@@ -21,8 +27,12 @@ from scipy.integrate import quad
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+import shared
+
+from beamjax.api import solve
 from beamjax.materials import Isotropic
 from beamjax.model import BeamGeometry, Load, Support, build_model, polyline_nodes
+from beamjax.scene import load_scene
 from beamjax.sections import rectangle
 from beamjax.solvers.modal import modal_analysis
 from beamjax.solvers.static import StaticSettings, solve_static
@@ -142,3 +152,89 @@ def test_axial_preload_shifts_first_frequency(cantilever):
               f"(Rayleigh {rayleigh * 100:+.4f}%)")
         assert abs(change / rayleigh - 1) < 0.02
     assert changes[0.05] > 0 > changes[-0.05]
+
+
+# ----------------------------------------------------------------------------------------------
+# Free structures and mechanisms: rigid-body modes at 0 Hz (a spectral shift), never NaN
+# ----------------------------------------------------------------------------------------------
+
+#: roots of cos(βL) cosh(βL) = 1, the free-free Euler–Bernoulli beam
+BETA_FREE = (4.730040744862704, 7.853204624095838)
+
+
+def rigid_motion_misfit(shape, X):
+    """Largest deviation of a mode shape (n, 6) [u, θ] from a rigid motion u = a + θ × X with θ the
+    same at every node, relative to the largest entry of the shape; and the 6 fitted (a, θ)."""
+    theta = shape[:, 3:].mean(axis=0)
+    a = (shape[:, :3] - np.cross(theta, X)).mean(axis=0)
+    fit = np.concatenate([a + np.cross(theta, X), np.broadcast_to(theta, X.shape)], axis=1)
+    return np.max(np.abs(shape - fit)) / np.max(np.abs(shape)), np.concatenate([a, theta])
+
+
+def test_free_free_beam_has_six_rigid_modes_then_euler_bernoulli(cantilever):
+    """A free steel bar, 0.02 (E2) x 0.01 (E3) x 1 m, no supports: K is singular. The first six
+    modes are the rigid motions at exactly 0 Hz, flagged; then bending about E2, about E3 and the
+    second bending about E2 at the free-free Euler–Bernoulli frequencies (βL = 4.7300, 7.8532)."""
+    section = rectangle(width=0.02, height=0.01, material=Isotropic(E=2.0e11, nu=0.3, density=7800.0))
+    X, triads = polyline_nodes([[0, 0, 0], [L, 0, 0]], N_ELEMENTS)
+    # a zero tip force keeps the cantilever's model structure: the same compiled modal program
+    model = build_model([BeamGeometry("beam", X, triads, section)], [],
+                        [Load("force", [0.0, 0.0, 0.0], at=("beam", -1))])
+    sol = modal_analysis(model, N_MODES, z=model.merge(jnp.zeros((model.n_nodes, 6))))
+    f, lam, rigid = (np.asarray(x) for x in (sol.frequencies, sol.eigenvalues, sol.rigid_body))
+    shapes = np.asarray(sol.shapes)
+    assert bool(sol.converged) and np.all(np.isfinite(f))
+    np.testing.assert_array_equal(f[:6], 0.0)
+    assert rigid[:6].all() and not rigid[6:].any()
+    assert np.max(np.abs(lam[:6])) < 1e-9 * lam[6]
+    motions = []
+    for k in range(6):
+        misfit, motion = rigid_motion_misfit(shapes[k], np.asarray(X))
+        assert misfit < 1e-6, (k, misfit)
+        motions.append(motion)
+    assert np.linalg.matrix_rank(np.array(motions), tol=1e-6 * np.max(np.abs(motions))) == 6
+    D = np.asarray(section.stiffness())
+    m = float(section.mass()[0])
+    kinds = classify(shapes)
+    reference = {6: ("bend_z", BETA_FREE[0], D[1, 1]), 7: ("bend_y", BETA_FREE[0], D[2, 2]),
+                 8: ("bend_z", BETA_FREE[1], D[1, 1])}
+    print("\nfree-free bar, 64 elements: frequencies (Hz)")
+    for k, (kind, beta, EI) in reference.items():
+        exact = beta**2 * np.sqrt(EI / m) / (2 * np.pi * L**2)
+        print(f"  mode {k + 1} ({kind}): {f[k]:.4f}, Euler–Bernoulli {exact:.4f}, {f[k] / exact - 1:+.2e}")
+        assert kinds[k] == kind
+        np.testing.assert_allclose(f[k], exact, rtol=2e-3)
+
+
+def test_hinged_bipendulum_swing_modes_at_zero_through_a_scene():
+    """examples/bipendulum.toml as a modal analysis: hinged to the ground and to each other about
+    Y, the two links can swing freely (a mechanism of two degrees of freedom), so K is singular.
+    The two swing modes come out at exactly 0 Hz, reported as rigid-body; each moves every link
+    rigidly about Y (θ_y the same along the link, u_z = −θ_y (x − x_hinge) + c), node 0 stays put
+    and the links stay joined. The other modes are elastic, finite and positive."""
+    d = tomllib.loads((shared.EXAMPLES / "bipendulum.toml").read_text())
+    d["analysis"] = {"kind": "modal", "modes": 6}
+    scene = load_scene(d)
+    results = solve(scene)
+    f = np.asarray(results["modal/frequencies"])
+    print(f"\nhinged bi-pendulum: {results.message}")
+    assert results.status == "success" and np.all(np.isfinite(f))
+    np.testing.assert_array_equal(f[:2], 0.0)
+    assert np.all(f[2:] > 1.0)
+    assert results.message.startswith("6 modes about the undeformed state: 0 (rigid-body), 0 (rigid-body), ")
+    assert results.message.count("rigid-body") == 2
+    n = scene.beam_nodes["link1"]
+    shapes = np.asarray(results["modal/shapes"]).reshape(6, 2 * n, 6)
+    x = np.concatenate([np.asarray(results["beams/link1/X"]), np.asarray(results["beams/link2/X"])])[:, 0]
+    for k in range(2):
+        s = shapes[k] / np.max(np.abs(shapes[k]))
+        np.testing.assert_allclose(s[:, [0, 1, 3, 5]], 0.0, atol=1e-8)  # in the X-Z plane, about Y
+        np.testing.assert_allclose(s[0, :3], 0.0, atol=1e-8)  # the ground hinge
+        np.testing.assert_allclose(s[n - 1, :3], s[n, :3], atol=1e-8)  # the hinge between the links
+        for link in (slice(0, n), slice(n, 2 * n)):
+            theta = s[link, 4]
+            np.testing.assert_allclose(theta, theta[0], atol=1e-8)
+            np.testing.assert_allclose(s[link, 2] - s[link, 2][0], -theta[0] * (x[link] - x[link][0]),
+                                       atol=1e-8)
+    # the results hold what the size estimate counted, byte for byte
+    assert sum(np.asarray(v).nbytes for v in results.data.values()) == scene.size().results
