@@ -469,6 +469,24 @@ def _section(path, shape, e, p, s, ctx):
         if isinstance(e["laminates"], tuple) and len(e["laminates"]) != n_walls:
             raise SceneError(f"{path}.laminates: {len(e['laminates'])} laminates for {n_walls} walls; "
                              f"give one name (all walls) or one per wall")
+        ends = np.roll(pts, -1, axis=0) if closed else pts[1:]
+        walls = ends - pts[:n_walls]
+        lengths = np.linalg.norm(walls, axis=1)
+        size = max(float(np.max(np.abs(pts))), float(np.max(lengths)))
+        if np.any(lengths <= 1e-12 * size):
+            k = int(np.argmin(lengths))
+            raise SceneError(f"{path}.points: points {k} and {(k + 1) % n_pts} coincide; every wall needs "
+                             f"two distinct end points")
+        if closed:
+            area = 0.5 * float(np.sum(pts[:, 0] * ends[:, 1] - pts[:, 1] * ends[:, 0]))
+            if abs(area) <= 1e-12 * size**2:
+                raise SceneError(f"{path}.points: the closed polygon encloses no area (its points lie on "
+                                 f"one line); give points around a cell, or closed = false")
+        t = walls / lengths[:, None]
+        if e.get("torsion", "flow") == "flow" and np.linalg.matrix_rank(t.T @ t, tol=1e-10) < 2:
+            raise SceneError(f'{path}.torsion: "flow" needs walls in at least two directions (its shear '
+                             f'matrix is singular when all walls are parallel); choose "warping" or '
+                             f'"paper", or give points off one line')
     elif shape == "rectangle":
         kind = ctx.struct["materials"][e["material"]]["kind"]
         if kind != "isotropic":

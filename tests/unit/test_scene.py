@@ -578,13 +578,22 @@ def test_invalid_dynamic_and_modal_keys():
     assert load_scene(tomllib.loads(scene.to_toml())).structure == scene.structure
 
 
-def test_section_constructor_error_is_prefixed_with_its_key():
+def test_polygon_section_errors_name_the_key():
     d = full_dict()
     d["sections"]["strip"] = {"shape": "polygon", "points": [[0, 0], [1, 0]], "laminates": "skin"}
-    with pytest.raises(SceneError, match=r"^sections.strip: ThinWalledSection: torsion='flow' needs walls in "
-                                         r"at least two directions"):
+    with pytest.raises(SceneError, match=r'^sections.strip.torsion: "flow" needs walls in at least two '
+                                         r'directions .*; choose "warping" or "paper"'):
         load_scene(d)
     d["sections"]["strip"]["torsion"] = "warping"
+    assert "strip" in load_scene(d).sections()
+    d["sections"]["strip"]["points"] = [[0, 0], [1, 0], [1, 0]]
+    with pytest.raises(SceneError, match=r"^sections.strip.points: points 1 and 2 coincide"):
+        load_scene(d)
+    d["sections"]["strip"] = {"shape": "polygon", "points": [[0, 0], [1, 0], [2, 0]], "laminates": "skin",
+                              "closed": True}
+    with pytest.raises(SceneError, match=r"^sections.strip.points: the closed polygon encloses no area"):
+        load_scene(d)
+    d["sections"]["strip"]["points"] = [[0, 0], [1, 0], [0, 1]]  # counter-clockwise: reversed, valid
     assert "strip" in load_scene(d).sections()
 
 
