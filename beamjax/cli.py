@@ -1,7 +1,8 @@
 """The ``beamjax`` command line (scene files: docs/scenes.md)::
 
-    beamjax run SCENE.toml [-o RESULTS.h5] [--plot OUT.png]  # solve; progress on stderr, summary
-                                                            # on stdout; the plot after the run
+    beamjax run SCENE.toml [-o RESULTS.h5] [--plot OUT.png] [--resume] [--quiet]
+                                             # solve; progress on stderr, summary on stdout;
+                                             # the plot after the run
     beamjax check SCENE.toml                 # validate only
     beamjax info RESULTS.h5 [--scene]        # what a results file holds
     beamjax plot RESULTS.h5 -o OUT.png       # tip displacements (and energies) vs time / load
@@ -24,8 +25,13 @@ Exit status: 0 success, 2 invalid scene or unreadable file (message on stderr, n
 1 solver failure (the failed load step and its residual history on stderr; the steps up to the
 failure are kept in the results file).
 
+Exit status 130 / 143: a run stopped by SIGINT (Ctrl-C) / SIGTERM after its current chunk, with
+its summary; ``beamjax run SCENE.toml -o RESULTS.h5 --resume`` continues it (docs/running.md).
+Progress on stderr: a line redrawn at least once a second on a terminal, plain lines otherwise,
+none with ``--quiet``.
+
 Compiled programs are kept in JAX's persistent compilation cache (``~/.cache/beamjax/xla``;
-``BEAMJAX_CACHE_DIR`` moves it, ``BEAMJAX_CACHE_DIR=off`` disables it) and the solver programs'
+``BEAMJAX_CACHE_DIR`` moves it, ``BEAMJAX_CACHE=off`` disables it) and the solver programs'
 exported form in its ``programs`` folder, so repeated runs of scenes of the same structure skip
 tracing and compiling them.
 
@@ -37,6 +43,7 @@ stiffnesses (1/(𝔻_6^-1)_ii of the 6x6 linear block) and which linear coupling
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -215,7 +222,8 @@ def modal_summary(results, output=None) -> str:
     out = [f"solve: {results.status}: modal analysis, {len(f)} modes",
            "  mode  frequency (Hz)   period (s)"]
     for k, fk in enumerate(f):
-        out.append(f"  {k + 1:4d}  {fk:14.6g}   {1.0 / fk if fk > 0 else float('inf'):10.4g}")
+        out.append(f"  {k + 1:4d}  {fk:14.6g}   " + (f"{1.0 / fk:10.4g}" if fk > 0 else
+                                                       "         —   rigid-body mode (0 Hz)"))
     if results.n_steps:
         out.append("  about the static state at load factor "
                    f"{np.asarray(results['time'])[-1]:.4g} (stored as step 0)")
@@ -233,37 +241,197 @@ def solve_summary(results, output=None) -> str:
     return static_summary(results, output)
 
 
+class _ProgressLine:
+    """The progress of a run on stderr, from the `beamjax.api.Progress` events of `solve`.
+
+    On a terminal, one line redrawn in place at least once a second of wall time (a ticker thread
+    keeps the elapsed time and the ETA moving however long a chunk takes): the phase, simulated
+    time or load factor, steps per second, Newton iterations per step and the ETA (the remaining
+    steps at the rate of the steps so far). Elsewhere (a log file, a pipe), a plain line at most
+    every ``PLAIN_EVERY`` seconds, and one when the run ends. ``quiet``: nothing."""
+
+    PLAIN_EVERY = 5.0
+
+    def __init__(self, stream=None, quiet: bool = False, cache: str | None = None):
+        import threading
+
+        self.stream = sys.stderr if stream is None else stream
+        self.quiet, self.cache = quiet, cache
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.last = None  # the last Progress
+        self.run_start = None  # wall time of the first running event
+        self.printed = -math.inf
+        self.shown = None  # the last Progress printed
+        self.announced = set()  # the phases whose first line is out
+        self.width = 0
+        self.lock = threading.Lock()
+        self.done = threading.Event()
+        self.ticker = None
+        self.phase_start = time.perf_counter()
+
+    def text(self) -> str:
+        p = self.last
+        if p.phase == "compiling":
+            where = (f"; a later run of this scene structure loads them from {self.cache}"
+                     if self.cache else "")
+            took = f" ({time.perf_counter() - self.phase_start:.0f} s)" if self.tty else ""
+            return f"compiling the {p.analysis} solver programs{took}{where}"
+        frac = p.done / p.total if p.total else 1.0
+        ran = max(time.perf_counter() - self.run_start, 1e-9)
+        rate = p.steps / ran
+        eta = (p.total - p.done) / rate if rate > 0 else math.inf
+        what = f"t = {p.t:.4g} of {p.t_end:.4g} s" if p.analysis == "dynamic" else \
+            f"load factor {p.t:.4g}"
+        per = p.iterations / p.steps if p.steps else 0.0
+        kind = "time" if p.analysis == "dynamic" else "load"
+        return (f"{what} [{100 * frac:3.0f} %], {p.done} of {p.total} {kind} steps, {rate:.4g} steps/s, "
+                f"{per:.2f} Newton it./step, ETA {_duration(eta)}")
+
+    def show(self, force: bool = False) -> None:
+        with self.lock:
+            if self.quiet or self.last is None:
+                return
+            now = time.perf_counter()
+            if self.tty:
+                line = self.text()
+                self.stream.write("\r" + line + " " * max(self.width - len(line), 0))
+                self.width = len(line)
+            elif ((force or now - self.printed >= self.PLAIN_EVERY) and self.last is not self.shown
+                  and (self.last.phase != "running" or self.last.steps)):
+                self.stream.write(self.text() + "\n")
+            else:
+                return
+            self.printed, self.shown = now, self.last
+            self.stream.flush()
+
+    def __call__(self, p) -> None:
+        if self.last is None or self.last.phase != p.phase:
+            self.phase_start = time.perf_counter()
+        if p.phase == "running" and self.run_start is None:
+            self.run_start = time.perf_counter()  # the programs are ready: steps are timed from here
+        # the first line of each phase at once (of the running phase, the first with a step done)
+        first = (p.phase != "running" or p.steps > 0) and p.phase not in self.announced
+        if first:
+            self.announced.add(p.phase)
+        self.last = p
+        self.show(force=first)
+
+    def _tick(self) -> None:
+        while not self.done.wait(1.0):
+            self.show()
+
+    def __enter__(self):
+        import threading
+
+        if not self.quiet:
+            if self.tty:
+                self.ticker = threading.Thread(target=self._tick, daemon=True)
+                self.ticker.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        if self.ticker is not None:
+            self.ticker.join()
+        if not self.quiet and self.last is not None and (self.last.phase != "running" or self.last.steps):
+            self.show(force=True)
+            if self.tty:
+                self.stream.write("\n")
+                self.stream.flush()
+        return False
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    return f"{int(seconds // 60)} min {seconds % 60:02.0f} s"
+
+
+class _Stop:
+    """SIGINT and SIGTERM during a run: the first asks `solve` to stop after the current chunk
+    (``stop()`` becomes true), a second SIGINT raises KeyboardInterrupt at once. Restores the
+    previous handlers on exit. ``signal`` is the number of the first signal (None: none came)."""
+
+    def __init__(self, stream=None):
+        self.signal = None
+        self.stream = sys.stderr if stream is None else stream
+        self.previous = {}
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    def _handle(self, signum, frame):
+        import signal
+
+        if self.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal = signum
+        name = signal.Signals(signum).name
+        self.stream.write(f"\n{name}: stopping after the current chunk (Ctrl-C again stops at once)\n")
+        self.stream.flush()
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def _exit_status(signum) -> int:
+    """128 + the signal number: 130 for SIGINT, 143 for SIGTERM (the shells' convention)."""
+    return 128 + int(signum)
+
+
 def _run(args) -> int:
+    import signal
+
     scene = load_scene(args.scene)
     for path in (args.output, args.plot):
         if path is not None and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
             print(f"beamjax run: cannot write {path}: its folder does not exist", file=sys.stderr)
             return 2
+    if args.resume and args.output is None:
+        raise SceneError("--resume: give the results file of the run to continue with -o")
+    for line in scene.warnings():
+        print(f"beamjax run: warning: {line}", file=sys.stderr)
     sections = scene.sections()
     for name, sec in sections.items():
         print(section_summary(name, scene.structure["sections"][name], sec))
         print()
     sys.stdout.flush()
-    start = time.perf_counter()
-
-    def progress(*a):
-        if time.perf_counter() - start <= 1.0:  # quiet for quick runs
-            return
-        if len(a) == 2:  # dynamic: (t, t_end)
-            line = f"t = {a[0]:.4g} of {a[1]:.4g} ({time.perf_counter() - start:.1f} s)"
-        else:
-            k, load_factor, iterations, residual = a
-            line = (f"step {k}: load factor {load_factor:.4g}, {iterations} iterations, residual "
-                    f"{residual:.2e}")
-        print(line, file=sys.stderr, flush=True)
-
+    line = _ProgressLine(quiet=args.quiet, cache=_cache_dir())
+    stop = _Stop()
     try:
-        results = solve(scene, output=args.output, progress=progress)
+        with stop, line:
+            results = solve(scene, output=args.output, progress=line, stop=stop, resume=args.resume)
     except SolverError as e:
         print(f"beamjax run: solver failure: {e}", file=sys.stderr)
         print(solve_summary(e.results, args.output))
         return 1
+    except KeyboardInterrupt:
+        kept = ""
+        if args.output is not None and os.path.exists(args.output):
+            kept = (f"; {args.output} keeps the steps of the chunks that finished "
+                    f"(`beamjax run {args.scene} -o {args.output} --resume` continues)")
+        print(f"beamjax run: interrupted{kept}", file=sys.stderr)
+        return _exit_status(signal.SIGINT)
     print(solve_summary(results, args.output))
+    if results.status == "interrupted":
+        if args.output is not None:
+            print(f"  continue with: beamjax run {args.scene} -o {args.output} --resume")
+        return _exit_status(stop.signal or signal.SIGINT)
     if args.plot is not None:
         from .plot import plot
 
@@ -525,6 +693,10 @@ def _parser() -> argparse.ArgumentParser:
                    ".xmf sidecar); default: none")
     r.add_argument("--plot", default=None, metavar="PNG", help="after the run, write this PNG "
                    "(tip displacements, or mode shapes of a modal analysis)")
+    r.add_argument("--resume", action="store_true", help="continue the stopped or failed run in the "
+                   "-o file from its last finished chunk (the scene must be the one it holds, up to "
+                   "analysis.tolerance, max_iterations, max_cuts and newton)")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress line on stderr")
     r.set_defaults(fn=_run)
     c = sub.add_parser("check", help="validate a scene")
     c.add_argument("scene", help="scene TOML file")
@@ -579,18 +751,27 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _compilation_cache():
-    """JAX's persistent compilation cache for the command line, and the store of exported solver
-    programs in its ``programs`` folder (returned; None when off): a second run of a scene of the
-    same structure loads its programs instead of tracing and compiling them (seconds for a
-    transient). Directory: $BEAMJAX_CACHE_DIR, else $XDG_CACHE_HOME/beamjax/xla, else
-    ~/.cache/beamjax/xla; ``BEAMJAX_CACHE_DIR=off`` disables both."""
+def _cache_dir():
+    """The folder of the command line's compilation cache, or None when it is off:
+    $BEAMJAX_CACHE_DIR, else $XDG_CACHE_HOME/beamjax/xla, else ~/.cache/beamjax/xla;
+    ``BEAMJAX_CACHE=off`` (or ``BEAMJAX_CACHE_DIR=off``) turns it off."""
     path = os.environ.get("BEAMJAX_CACHE_DIR")
-    if path == "off":
+    if os.environ.get("BEAMJAX_CACHE", "").lower() in ("off", "0", "no", "false") or path == "off":
         return None
     if not path:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         path = os.path.join(base, "beamjax", "xla")
+    return path
+
+
+def _compilation_cache():
+    """JAX's persistent compilation cache for the command line, and the store of exported solver
+    programs in its ``programs`` folder (returned; None when off): a second run of a scene of the
+    same structure loads its programs instead of tracing and compiling them (seconds for a
+    transient). The folder: `_cache_dir`."""
+    path = _cache_dir()
+    if path is None:
+        return None
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:

@@ -14,12 +14,16 @@ Layout::
     /solver/iterations     (T,)        /solver/residual  (T,)
     /joints/<i>/force      (T, n_c)    (scenes with joints)
     /modal/frequencies     (m,)        /modal/shapes     (m, 6 n_nodes)   (modal)
+    /restart/...           the solver state after the last finished chunk (static, dynamic):
+                           attr-free datasets, ``stored`` the number of stored steps it follows
 
 Every dataset with a step axis is chunked and resizable along T (``maxshape=(None, ...)``).
 :meth:`ResultsWriter.append` adds one step (:meth:`ResultsWriter.extend` a block of steps, as a
 transient solve delivers them chunk by chunk) to all of them and flushes the file, so a run that stops
 (an exception, a solver failure, a killed process) leaves a readable file with every step it
 finished; ``status`` is ``"running"`` until :meth:`ResultsWriter.close` sets the final status.
+:meth:`ResultsWriter.checkpoint` replaces ``/restart`` after the steps it follows are written, and
+:meth:`ResultsWriter.resume` reopens a stopped run's file at its restart.
 """
 
 from __future__ import annotations
@@ -73,9 +77,53 @@ class ResultsWriter:
             self._file.create_dataset(key, data=np.asarray(value))
         self._file.flush()
 
+    @classmethod
+    def resume(cls, path, attrs: Mapping, xdmf: bool = True):
+        """Reopen the file of a stopped run at its restart: ``(writer, restart)``.
+
+        The steps stored after the restart (``/restart/stored`` steps are kept) and the datasets
+        a run writes at its end (those without a step axis that are not in ``/restart``'s run's
+        static arrays: failure locations) are removed; ``attrs`` are set again, status "running".
+        ``restart``: the ``/restart`` datasets (numpy; scalars as Python numbers)."""
+        self = cls.__new__(cls)
+        self.path, self.xdmf = os.fspath(path), xdmf
+        f = self._file = h5py.File(self.path, "r+")
+        if "restart" not in f:
+            f.close()
+            raise ValueError(f"{self.path}: no /restart group: not a resumable run")
+        restart = {k: (d[()].item() if d.ndim == 0 and d.dtype.kind in "iub" else d[()])
+                   for k, d in f["restart"].items()}
+        self.n_steps = int(restart["stored"])
+        steps = [k for k, d in _walk(f) if not k.startswith("restart/") and d.maxshape[0] is None]
+        for key in steps:
+            f[key].resize(self.n_steps, axis=0)
+        for key in [k for k, d in _walk(f) if k.startswith("beams/") and "/failure/" in k]:
+            del f[key]
+        self._step_keys = tuple(steps)
+        for key, value in attrs.items():
+            f.attrs[key] = value
+        f.attrs["status"] = "running"
+        f.flush()
+        return self, restart
+
     @property
     def closed(self) -> bool:
         return self._file is None
+
+    def checkpoint(self, restart: Mapping[str, np.ndarray]) -> None:
+        """Replace ``/restart`` (a solver's state after its last finished chunk, and ``stored``:
+        the number of stored steps written up to it), then flush."""
+        f = self._file
+        if "restart" in f:
+            del f["restart"]
+        g = f.create_group("restart")
+        for key, value in restart.items():
+            g.create_dataset(key, data=np.asarray(value))
+        f.flush()
+
+    def datasets(self) -> dict:
+        """Every dataset written so far but ``/restart`` (path -> numpy array)."""
+        return {key: d[()] for key, d in _walk(self._file) if not key.startswith("restart/")}
 
     def append(self, step: Mapping[str, np.ndarray]) -> None:
         """Append one step (path -> array without the step axis) to every dataset, then flush."""
@@ -158,9 +206,10 @@ def _attr(v):
 
 
 def read_results(path) -> Results:
-    """Read a results file into :class:`~beamjax.results.Results` (all datasets by path)."""
+    """Read a results file into :class:`~beamjax.results.Results` (all datasets by path, but the
+    solver's ``/restart`` state)."""
     with h5py.File(os.fspath(path), "r") as f:
-        data = {key: ds[()] for key, ds in _walk(f)}
+        data = {key: ds[()] for key, ds in _walk(f) if not key.startswith("restart/")}
         a = {k: _attr(v) for k, v in f.attrs.items()}
     return Results(
         data=data,
@@ -174,6 +223,12 @@ def read_results(path) -> Results:
         compile_seconds=float(a.get("compile_seconds", math.nan)),
         run_seconds=float(a.get("run_seconds", math.nan)),
     )
+
+
+def read_attrs(path) -> dict:
+    """The root attributes of a results file, and ``restart``: whether it has a ``/restart``."""
+    with h5py.File(os.fspath(path), "r") as f:
+        return {**{k: _attr(v) for k, v in f.attrs.items()}, "restart": "restart" in f}
 
 
 def describe_file(path) -> dict:

@@ -263,6 +263,8 @@ class Scene(eqx.Module):
         kw = {k: a[k] for k in ("steps", "max_iterations", "max_cuts") if k in a}
         if "tolerance" in self.params["analysis"]:
             kw["tolerance"] = float(self.params["analysis"]["tolerance"])
+        if a.get("kind", "static") == "static" and "chunk" in a:
+            kw["chunk"] = a["chunk"]
         return _static.StaticSettings(**kw)
 
     def dynamic_settings(self, chunk: int | None = None):
@@ -271,7 +273,8 @@ class Scene(eqx.Module):
         ``t_end``, ``max_iterations``, ``max_cuts``, ``iteration_matrix``, ``newton``, ``tolerance`` and
         ``[output] every`` are static; ``dt`` and ``rho_inf`` are JAX arrays (``Scene.set`` may
         change them without recompiling). Unset keys keep the solver's defaults (ρ∞ = 0.9).
-        ``chunk``: stored steps per compiled chunk (default: the solver's).
+        ``chunk``: stored steps per compiled chunk (default: ``[analysis] chunk``, else the
+        solver's).
         """
         if self.analysis_kind != "dynamic":
             raise SceneError(f'analysis.kind: dynamic_settings() needs kind = "dynamic", this scene '
@@ -283,8 +286,8 @@ class Scene(eqx.Module):
         kw = {k: a[k] for k in ("max_iterations", "max_cuts", "iteration_matrix", "newton") if k in a}
         if "tolerance" in p:
             kw["tolerance"] = float(p["tolerance"])
-        if chunk is not None:
-            kw["chunk"] = chunk
+        if chunk is not None or "chunk" in a:
+            kw["chunk"] = chunk if chunk is not None else a["chunk"]
         rho = p["rho_inf"] if "rho_inf" in p else jnp.asarray(_DEFAULT_RHO_INF, dt.dtype)
         return _dynamic.DynamicSettings(t_end=a["t_end"], dt=dt, rho_inf=rho,
                                         every=self.output_every, **kw)

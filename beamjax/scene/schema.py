@@ -287,6 +287,8 @@ _MAX_CUTS = Key("max_cuts", "int", "Consecutive halvings of a failing load or ti
                 "run stops.", lo=0,
                 default=f"{_default(_STATIC, 'max_cuts')} (static, modal), "
                         f"{_default(_DYNAMIC, 'max_cuts')} (dynamic)")
+_CHUNK_DOC = ("{what} per compiled chunk: progress is reported, results are written and the restart "
+              "state is kept after each chunk, and a stop (Ctrl-C, SIGTERM) takes effect between chunks.")
 _LUMPED = Key("lumped_mass", "bool", "Lumped (true) or consistent (false) translational mass.",
               default=False)
 
@@ -485,7 +487,9 @@ SCHEMA = (
         required=("g",), example="[gravity]\ng = [0, 0, -9.81]"),
     Table("analysis", "single", "The analysis and its solver options; absent, a static analysis with "
           "the solver's defaults.", tag="kind", tag_doc=_KIND_DOC, tag_default="static", variants=(
-              Variant("static", "Load steps from load factor 0 to 1.", keys=_COMMON + (_STEPS, _MAX_CUTS)),
+              Variant("static", "Load steps from load factor 0 to 1.", keys=_COMMON + (
+                  _STEPS, _MAX_CUTS, Key("chunk", "int", _CHUNK_DOC.format(what="Load steps"), lo=1,
+                                         default=_default(_STATIC, "chunk")))),
               Variant("dynamic", "Time integration from rest at t = 0 to t_end in round(t_end / dt) "
                       "steps of dt.", keys=_COMMON + (
                   Key("t_end", "number", "End time; structure (it fixes the number of steps).", unit="s",
@@ -504,7 +508,9 @@ SCHEMA = (
                   Key("newton", "choice", 'Newton method: a factored iteration matrix kept while it '
                       'converges ("modified") or factored at every iteration ("full").',
                       choices=_newton.NEWTON_METHODS, default=_default(_DYNAMIC, "newton")),
-                  _LUMPED, _MAX_CUTS), required=("t_end", "dt")),
+                  _LUMPED, _MAX_CUTS, Key("chunk", "int", _CHUNK_DOC.format(what="Stored time steps"),
+                                          lo=1, default=_default(_DYNAMIC, "chunk"))),
+                  required=("t_end", "dt")),
               Variant("modal", "Natural frequencies and mass-normalised mode shapes.", keys=_COMMON + (
                   Key("modes", "int", "Number of modes, at most the free degrees of freedom (6 per "
                       "node, less the supported ones and the joints' constraints); rigid-body modes "

@@ -1,6 +1,8 @@
 """The beamjax command line: run / check / info, exit codes, and the section summary."""
 
+import io
 import re
+import time
 import tomllib
 
 import numpy as np
@@ -383,3 +385,54 @@ def test_sweep_shards_over_one_cpu_device_per_core(tmp_path, monkeypatch):
     assert os.environ["XLA_FLAGS"] == ""
     with pytest.raises(SceneError, match="--devices = 0"):
         cli._cpu_devices(0)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_line_redraws_every_second_on_a_terminal_and_throttles_plain_lines():
+    """On a terminal the line is redrawn in place (``\\r``) by the ticker at least once a second,
+    also while no event comes (a long chunk); elsewhere one plain line per phase, then at most one
+    per PLAIN_EVERY seconds, and the last state at the end."""
+    from beamjax.api import Progress
+
+    tty = _Terminal()
+    with cli._ProgressLine(stream=tty, cache="/c") as line:
+        line(Progress("dynamic", "compiling", total=1000, t_end=2.0))
+        line(Progress("dynamic", "running", done=200, total=1000, t=0.4, t_end=2.0, iterations=400,
+                      steps=200, elapsed=1.0))
+        time.sleep(2.3)  # a long chunk: no event
+    text = tty.getvalue()
+    assert text.count("\r") >= 4 and text.endswith("\n")  # 2 events + >= 2 ticks
+    assert "compiling the dynamic solver programs" in text and "loads them from /c" in text
+    last = text.rstrip().split("\r")[-1]
+    assert re.match(r"t = 0.4 of 2 s \[ 20 %\], 200 of 1000 time steps, \S+ steps/s, 2.00 Newton it./step, "
+                    r"ETA \d+ s", last), last
+
+    plain = io.StringIO()
+    with cli._ProgressLine(stream=plain) as line:
+        line(Progress("static", "compiling", total=10))
+        for k in range(1, 11):
+            line(Progress("static", "running", done=k, total=10, t=k / 10, iterations=3 * k, steps=k))
+    lines = plain.getvalue().splitlines()
+    assert len(lines) == 3 and "\r" not in plain.getvalue()
+    assert lines[1].startswith("load factor 0.1 [ 10 %], 1 of 10 load steps")
+    assert lines[2].startswith("load factor 1 [100 %], 10 of 10 load steps")
+    assert "3.00 Newton it./step" in lines[2]
+    quiet = io.StringIO()
+    with cli._ProgressLine(stream=quiet, quiet=True) as line:
+        line(Progress("static", "compiling", total=10))
+    assert quiet.getvalue() == ""
+
+
+def test_modal_summary_names_rigid_body_modes():
+    """A mechanism's rigid-body modes (0 Hz from the shifted eigen-solve) are named, not given an
+    infinite period."""
+    r = Results(data={"modal/frequencies": np.array([0.0, 0.0, 2.03, 12.54])}, analysis="modal",
+                message="4 modes", compile_seconds=1.0, run_seconds=0.1, scene="")
+    lines = cli.modal_summary(r).splitlines()
+    assert lines[0] == "solve: success: modal analysis, 4 modes"
+    assert [("rigid-body mode (0 Hz)" in line) for line in lines[2:]] == [True, True, False, False]
+    assert lines[4].split() == ["3", "2.03", "0.4926"]

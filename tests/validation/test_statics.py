@@ -281,7 +281,7 @@ def test_chunks_of_load_steps_give_the_path_of_one_program(bar):
     for chunk in (2, 64):
         calls = []
         runs[chunk] = solve_static(model, StaticSettings(steps=5, chunk=chunk),
-                                   on_step=lambda k, t, q, it, r, calls=calls: calls.append((k, t, it)))
+                                   on_step=lambda k, t, q, it, r, f, calls=calls: calls.append((k, t, it)))
         streamed[chunk] = calls
     ref = runs[64]
     assert ref.converged and [c[0] for c in streamed[64]] == [1, 2, 3, 4, 5]
@@ -297,7 +297,7 @@ def test_chunks_of_load_steps_give_the_path_of_one_program(bar):
     jump = cantilever(bar, 1.0, 8, [Load("force", [0, 0, 5e6], at=("beam", -1), history=history)])
     calls = []
     sol = solve_static(jump, StaticSettings(steps=4, max_iterations=2, max_cuts=2),
-                       on_step=lambda k, t, q, it, r: calls.append(k))
+                       on_step=lambda k, t, q, it, r, f: calls.append(k))
     assert sol.status == "failed" and "load step 3 of 4" in sol.message
     np.testing.assert_allclose(sol.load_factors, [0, 0.25, 0.5])
     assert calls == [1, 2]
