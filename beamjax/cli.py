@@ -45,6 +45,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import time
 import tomllib
@@ -247,8 +248,9 @@ class _ProgressLine:
     On a terminal, one line redrawn in place at least once a second of wall time (a ticker thread
     keeps the elapsed time and the ETA moving however long a chunk takes): the phase, simulated
     time or load factor, steps per second, Newton iterations per step and the ETA (the remaining
-    steps at the rate of the steps so far). Elsewhere (a log file, a pipe), a plain line at most
-    every ``PLAIN_EVERY`` seconds, and one when the run ends. ``quiet``: nothing."""
+    steps at the rate of the steps so far), cut to the terminal's width. Elsewhere (a log file, a
+    pipe), plain lines: the first of each phase, then at most one every ``PLAIN_EVERY`` seconds,
+    and the last state when the run ends. ``quiet``: nothing."""
 
     PLAIN_EVERY = 5.0
 
@@ -280,11 +282,9 @@ class _ProgressLine:
         ran = max(time.perf_counter() - self.run_start, 1e-9)
         rate = p.steps / ran
         eta = (p.total - p.done) / rate if rate > 0 else math.inf
-        what = f"t = {p.t:.4g} of {p.t_end:.4g} s" if p.analysis == "dynamic" else \
-            f"load factor {p.t:.4g}"
+        what = f"t = {p.t:.4g}/{p.t_end:.4g} s" if p.analysis == "dynamic" else f"load {p.t:.4g}"
         per = p.iterations / p.steps if p.steps else 0.0
-        kind = "time" if p.analysis == "dynamic" else "load"
-        return (f"{what} [{100 * frac:3.0f} %], {p.done} of {p.total} {kind} steps, {rate:.4g} steps/s, "
+        return (f"{what} [{100 * frac:3.0f} %] step {p.done}/{p.total}, {rate:.3g} steps/s, "
                 f"{per:.2f} Newton it./step, ETA {_duration(eta)}")
 
     def show(self, force: bool = False) -> None:
@@ -293,7 +293,7 @@ class _ProgressLine:
                 return
             now = time.perf_counter()
             if self.tty:
-                line = self.text()
+                line = self.text()[:shutil.get_terminal_size().columns - 1]
                 self.stream.write("\r" + line + " " * max(self.width - len(line), 0))
                 self.width = len(line)
             elif ((force or now - self.printed >= self.PLAIN_EVERY) and self.last is not self.shown

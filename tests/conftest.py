@@ -4,9 +4,11 @@ XLA's CPU backend spends most of a test's time compiling; the tests run each pro
 only, so they ask LLVM for less optimisation (about 2x faster compiles, measured on the element
 kernels). Benchmarks and users keep XLA's defaults.
 
-The command line's cache (``BEAMJAX_CACHE_DIR``) is a temporary folder of the session, shared by the
-xdist workers and the processes the tests start: tests never read or write the user's cache, so a
-run on a fresh machine and a run here compile the same programs.
+Compiled programs go to one persistent compilation cache in a temporary folder of the session,
+shared by the xdist workers and the processes the tests start (a program compiled twice in the
+suite, in two workers or by two jit wrappers of the same computation, is compiled once), and the
+command line's cache (``BEAMJAX_CACHE_DIR``) is that folder too: tests never read or write the
+user's cache, so a run on a fresh machine and a run here compile the same programs.
 """
 
 import atexit
@@ -21,7 +23,12 @@ if "BEAMJAX_TEST_CACHE" not in os.environ:  # the controller (or a run without x
     atexit.register(shutil.rmtree, os.environ["BEAMJAX_TEST_CACHE"], ignore_errors=True)
 os.environ["BEAMJAX_CACHE_DIR"] = os.environ["BEAMJAX_TEST_CACHE"]
 
+import jax  # noqa: E402
+
 import beamjax  # noqa: E402,F401  (enables float64 before any test builds arrays)
+
+jax.config.update("jax_compilation_cache_dir", os.environ["BEAMJAX_TEST_CACHE"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 # the longest tests first, so that the two xdist workers finish together (measured durations:

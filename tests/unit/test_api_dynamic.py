@@ -199,8 +199,8 @@ def test_failure_keeps_the_finished_steps_in_the_file(tmp_path, capsys, monkeypa
     # after the progress lines (stderr is not a terminal: the first of each phase, and the last)
     lines = captured.err.splitlines()
     assert lines[0].startswith("compiling the dynamic solver programs")
-    assert re.match(r"t = 0.01 of 0.02 s \[ 50 %\], 10 of 20 time steps, \S+ steps/s, \S+ Newton it./step, "
-                    r"ETA ", lines[-2]), lines
+    assert re.match(r"t = 0.01/0.02 s \[ 50 %\] step 10/20, \S+ steps/s, \S+ Newton it./step, ETA ",
+                    lines[-2]), lines
     assert lines[-1].startswith("beamjax run: solver failure: the time step after t = 0.01")
     assert "solve: failed" in captured.out and "Traceback" not in captured.err
 

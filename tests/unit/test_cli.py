@@ -2,6 +2,7 @@
 
 import io
 import re
+import shutil
 import time
 import tomllib
 
@@ -406,20 +407,24 @@ def test_progress_line_redraws_every_second_on_a_terminal_and_throttles_plain_li
         time.sleep(2.3)  # a long chunk: no event
     text = tty.getvalue()
     assert text.count("\r") >= 4 and text.endswith("\n")  # 2 events + >= 2 ticks
-    assert "compiling the dynamic solver programs" in text and "loads them from /c" in text
+    assert "compiling the dynamic solver programs (0 s)" in text
+    width = shutil.get_terminal_size().columns
+    assert all(len(part.rstrip()) < width for part in text.split("\r"))  # never wraps
     last = text.rstrip().split("\r")[-1]
-    assert re.match(r"t = 0.4 of 2 s \[ 20 %\], 200 of 1000 time steps, \S+ steps/s, 2.00 Newton it./step, "
-                    r"ETA \d+ s", last), last
+    assert re.match(r"t = 0.4/2 s \[ 20 %\] step 200/1000, \S+ steps/s, 2.00 Newton it./step, ETA \d+ s$",
+                    last.rstrip()), last
 
     plain = io.StringIO()
-    with cli._ProgressLine(stream=plain) as line:
+    with cli._ProgressLine(stream=plain, cache="/c") as line:
         line(Progress("static", "compiling", total=10))
         for k in range(1, 11):
             line(Progress("static", "running", done=k, total=10, t=k / 10, iterations=3 * k, steps=k))
     lines = plain.getvalue().splitlines()
     assert len(lines) == 3 and "\r" not in plain.getvalue()
-    assert lines[1].startswith("load factor 0.1 [ 10 %], 1 of 10 load steps")
-    assert lines[2].startswith("load factor 1 [100 %], 10 of 10 load steps")
+    assert lines[0] == ("compiling the static solver programs; a later run of this scene structure loads "
+                        "them from /c")
+    assert lines[1].startswith("load 0.1 [ 10 %] step 1/10, ")
+    assert lines[2].startswith("load 1 [100 %] step 10/10, ")
     assert "3.00 Newton it./step" in lines[2]
     quiet = io.StringIO()
     with cli._ProgressLine(stream=quiet, quiet=True) as line:
@@ -434,5 +439,5 @@ def test_modal_summary_names_rigid_body_modes():
                 message="4 modes", compile_seconds=1.0, run_seconds=0.1, scene="")
     lines = cli.modal_summary(r).splitlines()
     assert lines[0] == "solve: success: modal analysis, 4 modes"
-    assert [("rigid-body mode (0 Hz)" in line) for line in lines[2:]] == [True, True, False, False]
+    assert [("rigid-body mode (0 Hz)" in line) for line in lines[2:6]] == [True, True, False, False]
     assert lines[4].split() == ["3", "2.03", "0.4926"]
