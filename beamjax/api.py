@@ -153,7 +153,7 @@ class _Sink:
         if self.writer is not None:
             self.writer.checkpoint(restart)
 
-    def steps(self) -> dict:
+    def datasets(self) -> dict:
         """Every dataset of the file (a resumed run returns the steps of both runs)."""
         return self.writer.datasets()
 
@@ -480,7 +480,7 @@ def solve(scene: Scene, output=None, throw: bool = True, progress: Optional[Call
         with _compile_timer() as compile_seconds:
             data, status, message = _SOLVERS[kind](scene, model, sink, _Reporter(progress, kind, start), stop)
             if resume:
-                data = {**data, **sink.steps()}
+                data = {**data, **sink.datasets()}
             failure = _failure_arrays(scene, model, data)
             sink.add(failure)
             data.update(failure)
