@@ -42,6 +42,7 @@ from .sections import AbstractSection
 
 __all__ = [
     "FrozenArray",
+    "triads_from_tangents",
     "BeamGeometry",
     "Support",
     "Load",
@@ -131,7 +132,7 @@ def _transport(E2, t_old, t_new, xp=np):
     return _unit(E2 - xp.dot(E2, t_new) * t_new, xp)
 
 
-def _triads_from_tangents(tangents, e2, xp=np):
+def triads_from_tangents(tangents, e2, xp=np):
     """(n,3) unit tangents -> (n,3,3) triads [E1 E2 E3] (columns), E2 parallel-transported."""
     triads = []
     E2 = _initial_e2(tangents[0], e2, xp)
@@ -223,7 +224,7 @@ def polyline_nodes(points, n_elements: int, e2=None, counts=None):
         tang += [dirs[s]] * counts[s]
         if s < n_seg - 1:
             tang[-1] = _unit(dirs[s] + dirs[s + 1], xp)  # E1 at an interior vertex: the bisector
-    return xp.concatenate(X), _triads_from_tangents(xp.stack([dirs[0]] + tang), e2, xp)
+    return xp.concatenate(X), triads_from_tangents(xp.stack([dirs[0]] + tang), e2, xp)
 
 
 def arc_nodes(start, center, angle_deg, n_elements: int, axis=None, e2=None):

@@ -226,11 +226,11 @@ def _axis_triads(X: np.ndarray, e2=None) -> np.ndarray:
     """(n, 3, 3) frames of a node line X (n, 3): E1 the bisector of the adjacent element directions
     (the model's tangent at polyline vertices and on arcs), E2 from ``e2`` (default as the model's)
     carried along by parallel transport."""
-    from .model import _triads_from_tangents
+    from .model import triads_from_tangents
 
     d = _unit_rows(np.diff(X, axis=0))
     tangents = np.concatenate([d[:1], _unit_rows(d[:-1] + d[1:]), d[-1:]])
-    return np.asarray(_triads_from_tangents(tangents, e2))
+    return np.asarray(triads_from_tangents(tangents, e2))
 
 
 def _outline(section) -> Optional[list]:
