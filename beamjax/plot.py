@@ -93,8 +93,13 @@ def _frequency_text(f: float, system: Optional[str]) -> str:
 
 
 def _title(scene: dict, what: str) -> str:
+    """``"<scene title>: <what>"``, on two lines when it would not fit a figure's width."""
     title = scene.get("title", "")
-    return f"{title}: {what}" if title else what
+    text = f"{title}: {what}" if title else what
+    return f"{title}:\n{what}" if len(text) > _TITLE_CHARS else text
+
+
+_TITLE_CHARS = 80  # characters of a one-line title (a 12 pt title across a 7-inch figure)
 
 
 def _save(fig: Figure, out_png) -> str:
