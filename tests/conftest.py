@@ -16,6 +16,8 @@ import os
 import shutil
 import tempfile
 
+import pytest
+
 os.environ.setdefault("XLA_FLAGS",
                       "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
 if "BEAMJAX_TEST_CACHE" not in os.environ:  # the controller (or a run without xdist) makes it
@@ -36,9 +38,21 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 _FIRST = ("test_notebooks.py", "test_design_dynamic.py", "test_dynamics.py", "test_rotating.py")
 
 
+# modules that solve the same small scenes (test_results.two_beam_dict, test_api_dynamic.two_link_dict):
+# one xdist worker runs them all (``--dist loadgroup``, pyproject.toml), so that it compiles their
+# programs once
+_SHARED_SCENES = ("test_results.py", "test_io.py", "test_api_dynamic.py", "test_api_resume.py",
+                  "test_xdmf.py")
+
+
 def pytest_collection_modifyitems(items):
+    def module(item):
+        return item.nodeid.split("::")[0].rsplit("/", 1)[-1]
+
     def rank(item):
-        name = item.nodeid.split("::")[0].rsplit("/", 1)[-1]
-        return _FIRST.index(name) if name in _FIRST else len(_FIRST)
+        return _FIRST.index(module(item)) if module(item) in _FIRST else len(_FIRST)
 
     items.sort(key=rank)
+    for item in items:
+        if module(item) in _SHARED_SCENES:
+            item.add_marker(pytest.mark.xdist_group("shared_scenes"))
