@@ -508,25 +508,12 @@ def solve(scene: Scene, output=None, throw: bool = True, progress: Optional[Call
 RESUME_MAY_CHANGE = ("tolerance", "max_iterations", "max_cuts", "newton")
 
 
-def _differences(a, b, path="") -> list:
-    """The key paths where two parsed TOML documents differ."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for key in sorted(set(a) | set(b), key=str):
-            out += _differences(a.get(key), b.get(key), f"{path}.{key}" if path else str(key))
-        return out
-    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{path}[{i}]")]
-    return [] if a == b else [path]
-
-
 def _check_resumable(scene, output) -> None:
     """Refuse (`SceneError`, naming what differs) a resume whose file is not a stopped run of this
     scene."""
-    import tomllib
-
     from .io.hdf5 import read_attrs
     from .scene import SceneError
+    from .scene.toml import differences
 
     if scene.analysis_kind == "modal":
         raise SceneError("resume: a modal analysis is one solve; run it again instead")
@@ -543,7 +530,7 @@ def _check_resumable(scene, output) -> None:
     if not stored.get("restart"):
         raise SceneError(f"resume: {output} has no restart state (written by a beamjax older than "
                          f"this one, or by a run stopped before its first step)")
-    differ = [d for d in _differences(tomllib.loads(stored["scene"]), tomllib.loads(scene.to_toml()))
+    differ = [d for d in differences(stored["scene"], scene.to_toml())
               if not (d.startswith("analysis.") and d.split(".", 1)[1] in RESUME_MAY_CHANGE)]
     if differ:
         raise SceneError(f"resume: the scene differs from the one of the run in {output} at "

@@ -13,7 +13,7 @@ import numpy as np
 from .checks import FrozenDict, thaw
 from .schema import SCHEMA, TOP, Table
 
-__all__ = ["scene_dict", "dumps", "toml_value", "toml_key"]
+__all__ = ["scene_dict", "dumps", "toml_value", "toml_key", "differences"]
 
 
 def to_python(a):
@@ -93,3 +93,21 @@ def dumps(d: Mapping) -> str:
         for header, e in entries:
             lines += ["", header] + [f"{toml_key(k)} = {toml_value(v)}" for k, v in e.items()]
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _paths_differing(a, b, path="") -> list:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b), key=str):
+            out += _paths_differing(a.get(key), b.get(key), f"{path}.{key}" if path else str(key))
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _paths_differing(x, y, f"{path}[{i}]")]
+    return [] if a == b else [path]
+
+
+def differences(toml_a: str, toml_b: str) -> list:
+    """The key paths (``materials.steel.E``, ``loads[0].value``) where two scene TOML texts differ."""
+    import tomllib
+
+    return _paths_differing(tomllib.loads(toml_a), tomllib.loads(toml_b))

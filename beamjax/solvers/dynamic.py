@@ -528,11 +528,11 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     if resume is None:
         record(np.asarray(st.t)[None], np.asarray(st.z)[None], np.asarray(st.v)[None],
                np.zeros(1, np.int32), np.zeros(1, np.int32), np.zeros(1), kin[None], strain[None], pot[None])
-        done, prior_its, prior_nf = 0, 0, 0
+        done, total_its, total_nf = 0, 0, 0  # stored steps, Newton iterations, factorizations so far
     else:
         st = restart_state(resume)
         done = int(resume["stored"]) - 1
-        prior_its, prior_nf = int(resume["iterations"]), int(resume["factorizations"])
+        total_its, total_nf = int(resume["iterations"]), int(resume["factorizations"])
     status, message = "success", ""
     t_last = float(np.asarray(st.t))
     while done < n_out_total:
@@ -550,12 +550,12 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
                outs["factorizations"][sl], outs["residual"][sl], outs["kinetic"][sl], outs["strain"][sl],
                outs["potential"][sl])
         done += n_good
+        total_its += int(np.sum(outs["iterations"][sl]))
+        total_nf += int(np.sum(outs["factorizations"][sl]))
         if on_chunk is not None and n_good:
             q, lam = model.split(outs["z"][sl])
             restart = {f: np.asarray(getattr(st, f)) for f in RESTART_FIELDS}
-            restart.update(stored=done + 1,
-                           iterations=prior_its + sum(int(np.sum(i)) for i in lists["iterations"]),
-                           factorizations=prior_nf + sum(int(np.sum(i)) for i in lists["factorizations"]))
+            restart.update(stored=done + 1, iterations=total_its, factorizations=total_nf)
             on_chunk({"t": outs["t"][sl], "q": q, "v": outs["v"][sl],
                       "joint_forces": tuple(np.asarray(k) * lam[:, j, : jt.n_constraints]
                                             for j, jt in enumerate(model.joints)),
@@ -572,10 +572,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
                        f"{settings.max_cuts} step cuts. Try a smaller dt, a larger max_iterations or a "
                        f"smaller rho_inf.")
             break
-    its = np.concatenate(lists["iterations"]) if lists["t"] else np.zeros(0, np.int32)
-    n_fact = np.concatenate(lists["factorizations"]) if lists["t"] else np.zeros(0, np.int32)
     if status == "success":
-        total_its, total_nf = prior_its + int(its.sum()), prior_nf + int(n_fact.sum())
         per = settings.every * max(n_out_total, 1)
         message = (f"integrated {settings.n_steps} steps to t = {settings.t_end:g} with "
                    f"{total_its} Newton iterations ({total_its / per:.2f} per step) and "
