@@ -1,8 +1,13 @@
 """Test configuration.
 
 XLA's CPU backend spends most of a test's time compiling; the tests run each program a few times
-only, so they ask LLVM for less optimisation (about 2x faster compiles, measured on the element
-kernels). Benchmarks and users keep XLA's defaults.
+only, so they ask XLA for less optimisation: LLVM at -O0 without its expensive passes (about 2x
+faster compiles, measured on the element kernels), XLA:CPU's elemental emitters instead of its
+MLIR fusion emitters for every program (the solver programs use them anyway: beamjax/_config.py;
+the element and laminate tests compile in 27 s instead of 44 s), and no loop-invariant code
+motion out of while loops (the bi-pendulum's time-step chunk compiles in 3.0 s instead of 3.7 s).
+These change how fast a program runs, not what it computes. Benchmarks and users keep XLA's
+defaults.
 
 Compiled programs go to one persistent compilation cache in a temporary folder of the session,
 shared by the xdist workers and the processes the tests start (a program compiled twice in the
@@ -19,7 +24,9 @@ import tempfile
 import pytest
 
 os.environ.setdefault("XLA_FLAGS",
-                      "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
+                      "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
+                      "--xla_cpu_use_fusion_emitters=false "
+                      "--xla_disable_hlo_passes=while-loop-invariant-code-motion")
 if "BEAMJAX_TEST_CACHE" not in os.environ:  # the controller (or a run without xdist) makes it
     os.environ["BEAMJAX_TEST_CACHE"] = tempfile.mkdtemp(prefix="beamjax-tests-")
     atexit.register(shutil.rmtree, os.environ["BEAMJAX_TEST_CACHE"], ignore_errors=True)
