@@ -217,11 +217,11 @@ def _solve_dynamic(scene, model, sink, report, stop):
     settings = scene.dynamic_settings()
     recorder = DynamicRecorder(model, beams=scene.output_beams)
     total = settings.n_steps // settings.every * settings.every
-    report("compiling", total=total, t_end=settings.t_end)
+    report("compiling", total=total, t_end=settings.end_time)
     initial = _dynamic.start(model, settings)
     done = [(sink.restart["stored"] - 1) * settings.every if sink.restart is not None else 0]
     report("running", done=done[0], total=total, t=float(sink.restart["t"]) if sink.restart else 0.0,
-           t_end=settings.t_end)
+           t_end=settings.end_time)
     if sink.restart is None:
         sink.open(recorder.static_arrays())
         sink.extend(_initial_block(model, initial, recorder))
@@ -236,7 +236,7 @@ def _solve_dynamic(scene, model, sink, report, stop):
         report.iterations += int(np.sum(out["iterations"]))
         report.steps += len(out["t"]) * settings.every
         done[0] += len(out["t"]) * settings.every
-        report("running", done=done[0], total=total, t=float(out["t"][-1]), t_end=settings.t_end,
+        report("running", done=done[0], total=total, t=float(out["t"][-1]), t_end=settings.end_time,
                residual=float(out["residual"][-1]))
 
     solution = _dynamic.solve_dynamic(model, settings, on_chunk=on_chunk, initial=initial,

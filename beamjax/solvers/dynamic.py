@@ -80,7 +80,7 @@ class DynamicSettings(eqx.Module):
     """Settings of a transient solve (docs/scenes.md, [analysis] kind = "dynamic").
 
     Attributes:
-        t_end: end time (> 0).
+        t_end: end time (> 0; an array leaf like dt, `end_time` its float).
         dt: time step h (> 0); the number of steps is round(t_end / dt).
         rho_inf: spectral radius at infinite frequency ρ∞ ∈ [0, 1] (a differentiable leaf).
         tolerance: Newton target of the relative residual (forces and ‖Φ‖ / L).
@@ -105,8 +105,9 @@ class DynamicSettings(eqx.Module):
     `dynamic_trajectory`.
     """
 
-    t_end: float = eqx.field(static=True, converter=float)
-    # arrays (leaves) even when given as Python floats: a new dt or rho_inf never recompiles
+    # arrays (leaves) even when given as Python floats: a new t_end, dt or rho_inf never recompiles
+    # (the time-step programs take the number of steps of a chunk as data)
+    t_end: jax.Array = eqx.field(converter=_leaf)
     dt: jax.Array = eqx.field(converter=_leaf)
     rho_inf: jax.Array = eqx.field(converter=_leaf, default=0.9)
     tolerance: float = eqx.field(static=True, default=1e-9, converter=float)
@@ -120,12 +121,15 @@ class DynamicSettings(eqx.Module):
     refactor_after: int = eqx.field(static=True, default=3)
 
     def __check_init__(self):
-        if not (self.t_end > 0 and math.isfinite(self.t_end)):
-            raise ValueError(f"analysis.t_end = {self.t_end!r} is invalid: need a finite time > 0")
-        if not isinstance(self.dt, jax.core.Tracer):
+        # a traced t_end or dt (the settings as an argument of a compiled program) was checked when
+        # the concrete settings were made
+        t_end = None if isinstance(self.t_end, jax.core.Tracer) else self.end_time
+        if t_end is not None and not (t_end > 0 and math.isfinite(t_end)):
+            raise ValueError(f"analysis.t_end = {t_end!r} is invalid: need a finite time > 0")
+        if t_end is not None and not isinstance(self.dt, jax.core.Tracer):
             dt = float(np.asarray(self.dt))
-            if not (0 < dt <= self.t_end):
-                raise ValueError(f"analysis.dt = {dt!r} is invalid: need 0 < dt <= t_end = {self.t_end}")
+            if not (0 < dt <= t_end):
+                raise ValueError(f"analysis.dt = {dt!r} is invalid: need 0 < dt <= t_end = {t_end}")
         if not isinstance(self.rho_inf, jax.core.Tracer):
             r = float(np.asarray(self.rho_inf))
             if not 0.0 <= r <= 1.0:
@@ -145,13 +149,22 @@ class DynamicSettings(eqx.Module):
             raise ValueError(f"analysis.tolerance = {self.tolerance!r} is invalid: need 0 < tolerance < 1")
 
     @property
+    def end_time(self) -> float:
+        """``t_end`` as a Python float (it must be concrete: it fixes the number of steps)."""
+        if isinstance(self.t_end, jax.core.Tracer):
+            raise ValueError("analysis.t_end: the end time fixes the number of time steps and must be "
+                             "known when the solve is traced; t_end is a tracer here (e.g. "
+                             "differentiated, vmapped or a jit argument): keep it a concrete value")
+        return float(np.asarray(self.t_end))
+
+    @property
     def n_steps(self) -> int:
         """Number of time steps (needs a concrete dt)."""
         if isinstance(self.dt, jax.core.Tracer):
             raise ValueError("analysis.dt: the number of time steps round(t_end / dt) must be known when "
                              "the solve is traced; dt is a tracer here (e.g. differentiated, vmapped or "
                              "a jit argument): keep dt a concrete value")
-        return max(1, int(round(self.t_end / float(np.asarray(self.dt)))))
+        return max(1, int(round(self.end_time / float(np.asarray(self.dt)))))
 
 
 def alpha_coefficients(rho_inf):
@@ -538,7 +551,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
     while done < n_out_total:
         if stop is not None and stop():
             status = "interrupted"
-            message = (f"stopped at t = {t_last:.6g} of {settings.t_end:g} after {done} of "
+            message = (f"stopped at t = {t_last:.6g} of {settings.end_time:g} after {done} of "
                        f"{n_out_total} stored time steps, on request; the steps so far are kept")
             break
         n_out = min(settings.chunk, n_out_total - done)
@@ -565,7 +578,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
                       "restart": restart if n_good == n_out else None})
         t_last = float(outs["t"][n_good - 1]) if n_good else t_last
         if progress is not None:
-            progress(t_last, settings.t_end)
+            progress(t_last, settings.end_time)
         if n_good < n_out:
             status = "failed"
             message = (f"the time step after t = {t_last:.6g} failed: Newton did not converge even after "
@@ -574,7 +587,7 @@ def solve_dynamic(model, settings: DynamicSettings, on_chunk: Optional[Callable]
             break
     if status == "success":
         per = settings.every * max(n_out_total, 1)
-        message = (f"integrated {settings.n_steps} steps to t = {settings.t_end:g} with "
+        message = (f"integrated {settings.n_steps} steps to t = {settings.end_time:g} with "
                    f"{total_its} Newton iterations ({total_its / per:.2f} per step) and "
                    f"{total_nf} factorizations of the iteration matrix "
                    f"({total_nf / per:.2f} per step)")

@@ -88,17 +88,26 @@ def test_solve_equals_solve_dynamic_on_the_scene_model(run):
 def test_exported_programs_give_the_same_transient(run, tmp_path):
     """Inside `program_store` (what the command line sets up), the solve stores the initial-state
     program (compiled in a worker thread) and the time-step chunk program, and its results are
-    those of the plain compiled programs."""
+    those of the plain compiled programs. A scene that differs only in t_end runs the same two
+    programs (the number of steps is data), and its steps are the first ones of the longer run."""
     from beamjax._config import program_store
     from beamjax.io.programs import ProgramStore
 
     scene, results, _ = run
     with program_store(ProgramStore(tmp_path)):
         again = beamjax.solve(scene)
+        assert len(list(tmp_path.glob("*.jaxprog"))) == 2
+        d = two_link_dict()
+        d["analysis"]["t_end"] = T_END / 2
+        shorter = beamjax.solve(beamjax.load_scene(d))
     assert len(list(tmp_path.glob("*.jaxprog"))) == 2
-    assert again.keys() == results.keys()
+    assert again.keys() == results.keys() == shorter.keys()
+    n = round(T_END / 2 / DT) // 2 + 1
+    assert shorter.n_steps == n
     for key in results.keys():
         np.testing.assert_allclose(again[key], results[key], rtol=1e-13, atol=1e-13, err_msg=key)
+        if key.startswith(("beams/", "energy/", "joints/", "solver/", "time")) and not key.endswith("/X"):
+            np.testing.assert_allclose(shorter[key], results[key][:n], rtol=1e-13, atol=1e-13, err_msg=key)
 
 
 def test_file_equals_results_and_layout(run):
@@ -208,7 +217,7 @@ def test_failure_keeps_the_finished_steps_in_the_file(tmp_path, capsys, monkeypa
 def test_dynamic_settings_and_set():
     scene = load_scene(two_link_dict())
     s = scene.dynamic_settings()
-    assert (s.t_end, float(s.dt), float(s.rho_inf), s.every, s.n_steps) == (T_END, DT, 0.9, 2, 20)
+    assert (s.end_time, float(s.dt), float(s.rho_inf), s.every, s.n_steps) == (T_END, DT, 0.9, 2, 20)
     s2 = scene.set("analysis.rho_inf", 0.5).set("analysis.dt", 5e-4).dynamic_settings()
     assert (float(s2.rho_inf), float(s2.dt), s2.n_steps) == (0.5, 5e-4, 40)
     with pytest.raises(SceneError, match=r"^analysis.t_end: not a numeric input"):

@@ -560,7 +560,7 @@ def test_invalid_dynamic_and_modal_keys():
     scene = load_scene(d)
     assert float(scene.get("analysis.rho_inf")) == 0.8 and "analysis.t_end" not in scene.numeric_paths()
     s = scene.dynamic_settings(chunk=50)
-    assert (s.t_end, float(s.dt), float(s.rho_inf), s.iteration_matrix, s.newton, s.max_cuts, s.every,
+    assert (s.end_time, float(s.dt), float(s.rho_inf), s.iteration_matrix, s.newton, s.max_cuts, s.every,
             s.chunk, s.tolerance, s.max_iterations) == (2.0, 1e-3, 0.8, "paper", "full", 2, 4, 50, 1e-8, 12)
     assert "analysis: dynamic (tolerance = 1e-08, max_iterations = 12, t_end = 2.0, dt = 0.001, " \
            "rho_inf = 0.8, iteration_matrix = 'paper', newton = 'full', lumped_mass = True, " \
