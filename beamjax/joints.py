@@ -253,6 +253,9 @@ class AbstractJoint(eqx.Module):
       rotational rows); Phi = 0 at the reference configuration.
     * ``jacobian(qA, qB, t)`` -> (n_c, 12) B = dPhi/d[qA, qB] in closed form (F17), §8 table.
     * ``hessian_term(qA, qB, t, weights)`` -> (12, 12) ``sum_i w_i d^2 Phi_i / dq^2``.
+
+    Each takes an optional ``kin``, the `node_kinematics` of ``(qA, qB)``, so that a caller that
+    needs several of them (`augmented_lagrangian_terms`) evaluates the rotations once.
     """
 
     kind: eqx.AbstractClassVar[str]
@@ -262,14 +265,14 @@ class AbstractJoint(eqx.Module):
     grounded: eqx.AbstractVar[bool]
 
     @abc.abstractmethod
-    def constraint(self, qA, qB, t=0.0):
+    def constraint(self, qA, qB, t=0.0, kin=None):
         """(n_c,) constraint values Phi(qA, qB, t)."""
 
     @abc.abstractmethod
-    def jacobian(self, qA, qB, t=0.0):
+    def jacobian(self, qA, qB, t=0.0, kin=None):
         """(n_c, 12) constraint gradient B = dPhi/d[qA, qB]."""
 
-    def hessian_term(self, qA, qB, t, weights):
+    def hessian_term(self, qA, qB, t, weights, kin=None):
         """``K_lambda = sum_i w_i d^2 Phi_i / d[qA, qB]^2`` (12, 12), in closed form.
 
         Every row of Phi is a spherical, dot, slide or drive row (module docstring), each a
@@ -292,8 +295,7 @@ class AbstractJoint(eqx.Module):
         if w.shape != (self.n_constraints,):
             raise ValueError(f"weights: expected shape ({self.n_constraints},) for a {self.kind} joint, "
                              f"got {w.shape}")
-        (dLA, TA, cA), (dLB, TB, cB) = kinematics(qA[3:]), kinematics(qB[3:])
-        H = self._hessian((qA[3:], qB[3:], dLA, dLB, TA, TB, cA, cB), qA[:3], qB[:3], t, w)
+        H = self._hessian(self.node_kinematics(qA, qB) if kin is None else kin, qA[:3], qB[:3], t, w)
         H = 0.5 * (H + H.T)  # symmetric to round-off already; exactly symmetric for the band
         if self.grounded:
             H = H.at[:6, :].set(0.0).at[:, :6].set(0.0)
@@ -321,12 +323,21 @@ class AbstractJoint(eqx.Module):
                              f"{qB.shape}")
         return qA, qB
 
-    def _kinematics(self, qA, qB, tangents=False):
-        """``(u_A, Lambda_A - I, u_B, Lambda_B - I)`` of the two nodes, ``+ (T_A^T, T_B^T)`` (F16)."""
+    def node_kinematics(self, qA, qB):
+        """``(theta_A, theta_B, Lambda_A - I, Lambda_B - I, T_A, T_B, coefficients_A,
+        coefficients_B)`` of the two nodes (`beamjax.rotation.kinematics`, one call for both), the
+        ``kin`` that `constraint`, `jacobian` and `hessian_term` may share."""
         qA, qB = self._states(qA, qB)
-        (dLA, TA, _), (dLB, TB, _) = kinematics(qA[3:]), kinematics(qB[3:])  # one set of coefficients each
-        kin = (qA[:3], dLA, qB[:3], dLB)
-        return kin + (TA.T, TB.T) if tangents else kin
+        dL, T, c = jax.vmap(kinematics)(jnp.stack([qA[3:], qB[3:]]))
+        return qA[3:], qB[3:], dL[0], dL[1], T[0], T[1], tuple(x[0] for x in c), tuple(x[1] for x in c)
+
+    def _kinematics(self, qA, qB, tangents=False, kin=None):
+        """``(u_A, Lambda_A - I, u_B, Lambda_B - I)`` of the two nodes, ``+ (T_A^T, T_B^T)`` (F16);
+        ``kin``: their `node_kinematics`, if the caller has them."""
+        qA, qB = self._states(qA, qB)
+        _, _, dLA, dLB, TA, TB, _, _ = self.node_kinematics(qA, qB) if kin is None else kin
+        out = (qA[:3], dLA, qB[:3], dLB)
+        return out + (TA.T, TB.T) if tangents else out
 
     def _finish(self, B):
         """Zero the node-A columns of a grounded joint."""
@@ -359,12 +370,12 @@ class Spherical(AbstractJoint):
         self.grounded = _grounded(grounded)
         self.XA, self.XB = _reference_points(XA, XB, self.grounded)
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, _ = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, _ = self._kinematics(qA, qB, kin=kin)
         return _spherical_phi(uA, dLA, uB, self.offset)
 
-    def jacobian(self, qA, qB, t=0.0):
-        _, dLA, _, _, TAt, _ = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        _, dLA, _, _, TAt, _ = self._kinematics(qA, qB, tangents=True, kin=kin)
         return self._finish(_spherical_jac(dLA, TAt, self.offset))
 
     def _hessian(self, kin, uA, uB, t, w):
@@ -398,14 +409,14 @@ class Hinge(AbstractJoint):
         self.a0 = _unit("axis", axis)
         self.b0 = _perpendicular_pair(self.a0)
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB = self._kinematics(qA, qB, kin=kin)
         a0 = jnp.stack([self.a0, self.a0])
         return jnp.concatenate([_spherical_phi(uA, dLA, uB, self.offset),
                                 _dot_phi(a0, self.b0, dLA, dLB)])
 
-    def jacobian(self, qA, qB, t=0.0):
-        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True, kin=kin)
         a0 = jnp.stack([self.a0, self.a0])
         return self._finish(jnp.concatenate([_spherical_jac(dLA, TAt, self.offset),
                                              _dot_jac(a0, self.b0, dLA, dLB, TAt, TBt)]))
@@ -448,13 +459,13 @@ class Universal(AbstractJoint):
         b = b - cos * a
         self.a0, self.b0 = a, b / jnp.linalg.norm(b)
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB = self._kinematics(qA, qB, kin=kin)
         return jnp.concatenate([_spherical_phi(uA, dLA, uB, self.offset),
                                 _dot_phi(self.a0[None], self.b0[None], dLA, dLB)])
 
-    def jacobian(self, qA, qB, t=0.0):
-        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True, kin=kin)
         return self._finish(jnp.concatenate([
             _spherical_jac(dLA, TAt, self.offset),
             _dot_jac(self.a0[None], self.b0[None], dLA, dLB, TAt, TBt)]))
@@ -492,13 +503,13 @@ class Weld(AbstractJoint):
         self.XA, self.XB = _reference_points(XA, XB, self.grounded)
         self.frame = _triad("frame", frame)
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB = self._kinematics(qA, qB, kin=kin)
         return jnp.concatenate([_spherical_phi(uA, dLA, uB, self.offset),
                                 _dot_phi(*_weld_pairs(self.frame), dLA, dLB)])
 
-    def jacobian(self, qA, qB, t=0.0):
-        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True, kin=kin)
         return self._finish(jnp.concatenate([
             _spherical_jac(dLA, TAt, self.offset),
             _dot_jac(*_weld_pairs(self.frame), dLA, dLB, TAt, TBt)]))
@@ -538,13 +549,13 @@ class Prismatic(AbstractJoint):
         self.b0 = _perpendicular_pair(self.a0)
         self.frame = _triad("frame", frame)
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB = self._kinematics(qA, qB, kin=kin)
         return jnp.concatenate([_dot_phi(*_weld_pairs(self.frame), dLA, dLB),
                                 _slide_phi(uA, dLA, uB, self.offset, self.b0)])
 
-    def jacobian(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True, kin=kin)
         return self._finish(jnp.concatenate([
             _dot_jac(*_weld_pairs(self.frame), dLA, dLB, TAt, TBt),
             _slide_jac(uA, dLA, uB, self.offset, self.b0, TAt)]))
@@ -603,8 +614,8 @@ class DrivenHinge(AbstractJoint):
         # rows (b0_2 in A . b0_1 in B) and (b0_1 in A . b0_1 in B)
         return jnp.stack([self.b0[1], self.b0[0]]), jnp.stack([self.b0[0], self.b0[0]])
 
-    def constraint(self, qA, qB, t=0.0):
-        uA, dLA, uB, dLB = self._kinematics(qA, qB)
+    def constraint(self, qA, qB, t=0.0, kin=None):
+        uA, dLA, uB, dLB = self._kinematics(qA, qB, kin=kin)
         a0 = jnp.stack([self.a0, self.a0])
         pa, pb = self._drive_pairs()
         dots = _dot_phi(pa, pb, dLA, dLB) + jnp.array([0.0, 1.0])  # b0 orthonormal: b0_2.b0_1 = 0
@@ -613,8 +624,8 @@ class DrivenHinge(AbstractJoint):
         return jnp.concatenate([_spherical_phi(uA, dLA, uB, self.offset),
                                 _dot_phi(a0, self.b0, dLA, dLB), drive[None]])
 
-    def jacobian(self, qA, qB, t=0.0):
-        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True)
+    def jacobian(self, qA, qB, t=0.0, kin=None):
+        _, dLA, _, dLB, TAt, TBt = self._kinematics(qA, qB, tangents=True, kin=kin)
         a0 = jnp.stack([self.a0, self.a0])
         pa, pb = self._drive_pairs()
         rows = _dot_jac(pa, pb, dLA, dLB, TAt, TBt)
@@ -719,12 +730,13 @@ def augmented_lagrangian_terms(joint, qA, qB, t, lam, k, p, full=False):
     if lam.shape != (joint.n_constraints,):
         raise ValueError(f"lam: expected shape ({joint.n_constraints},) for a {joint.kind} joint, "
                          f"got {lam.shape}")
-    phi = joint.constraint(qA, qB, t)
-    B = joint.jacobian(qA, qB, t)
+    kin = joint.node_kinematics(qA, qB)  # once for Φ, B and K_λ
+    phi = joint.constraint(qA, qB, t, kin=kin)
+    B = joint.jacobian(qA, qB, t, kin=kin)
     w = k * lam + p * phi
     stiffness = p * _mm(B.T, B)
     if full:
-        stiffness = stiffness + joint.hessian_term(qA, qB, t, w)
+        stiffness = stiffness + joint.hessian_term(qA, qB, t, w, kin=kin)
     return _mm(B.T, w), stiffness, k * phi, B
 
 
