@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import math
 import time
 from typing import Callable, Optional
@@ -40,6 +41,7 @@ from .io.hdf5 import ResultsWriter
 from ._util import is_concrete
 from ._version import __version__
 from .results import DynamicRecorder, Results, StaticRecorder, beam_ranges, joint_force_data, stack_steps
+from .model import TURN_WARNING, element_turns
 from .recovery import beam_failure
 from .scene import Scene
 from .solvers import dynamic as _dynamic
@@ -491,16 +493,68 @@ def solve(scene: Scene, output=None, throw: bool = True, progress: Optional[Call
     wall = time.perf_counter() - start
     timings = {"compile_seconds": compile_seconds[0],
                "run_seconds": max(wall - compile_seconds[0], 0.0)}
-    sink.close(status, message, **timings)
+    warnings, message = _applicability(scene, model, data, status, message)
+    sink.close(status, message, warnings=json.dumps(warnings), **timings)
     results = Results(data=data, analysis=kind, status=status, message=message,
                       precision=attrs["precision"], version=__version__,
-                      jax_version=jax.__version__, scene=attrs["scene"], **timings)
+                      jax_version=jax.__version__, scene=attrs["scene"], warnings=tuple(warnings),
+                      **timings)
     if status == "failed" and throw:
         kept = f"{results.n_steps} stored steps up to the failure are kept" if results.n_steps else \
             "the partial results are kept"
         kept += f" in {output}" if output is not None else ""
         raise SolverError(f"{message.rstrip('.')}. {kept[0].upper()}{kept[1:]}.", results)
     return results
+
+
+#: A static solve that fails with elements turned by more than this (rad) at its last stored
+#: step fails for want of elements, not of load steps: the 2-node element's director
+#: interpolation cannot follow much more (a 4-element roll-up stops at 79° per element).
+TURN_LIMIT = math.radians(60.0)
+
+
+def _element_turns(scene, model, data) -> list:
+    """Per stored beam of a static or dynamic solve: (name, elements, largest turn per element
+    (rad, `beamjax.model.element_turns`), the stored step where it is, the largest turn at the
+    last stored step)."""
+    out = []
+    for b, f, n in beam_ranges(model, scene.output_beams):
+        theta = np.asarray(data.get(f"beams/{b}/rotation", np.zeros((0, n, 3))))
+        if n < 2 or theta.shape[0] == 0:
+            continue
+        turns = np.asarray(element_turns(np.asarray(model.triads[f:f + n]), theta)).max(axis=1)  # (T,)
+        k = int(np.argmax(turns))
+        out.append((b, n - 1, float(turns[k]), k, float(turns[-1])))
+    return out
+
+
+def _applicability(scene, model, data, status, message):
+    """(warnings, message) of an eager solve: the scene's warnings (`Scene.warnings`: size, thick
+    walls) and elements turned beyond `beamjax.model.TURN_WARNING`, whose error (≈ α²/6) then
+    exceeds 1 %; a static failure with elements beyond `TURN_LIMIT` says that more elements, not
+    more load steps, are what it needs."""
+    warnings = list(scene.warnings())
+    if scene.analysis_kind == "modal":
+        return warnings, message
+    time_of = np.asarray(data.get("time", np.zeros(0)))
+    what = "load factor" if scene.analysis_kind == "static" else "t ="
+    for b, n_el, turn, k, last in _element_turns(scene, model, data):
+        if turn > TURN_WARNING:
+            need = math.ceil(n_el * turn / TURN_WARNING)
+            warnings.append(
+                f"beams.{b}.elements: its {n_el} elements turn by up to {math.degrees(turn):.1f}° each "
+                f"({what} {time_of[k]:.4g}); the 2-node element's error grows like α²/6, about "
+                f"{turn * turn / 6:.1%} of the response here; about {need} elements keep it below 1 %")
+        if status == "failed" and scene.analysis_kind == "static" and last > TURN_LIMIT:
+            lf = float(time_of[-1])
+            need = math.ceil(n_el * last / max(lf, 1e-12) / TURN_WARNING)
+            head = message.rsplit(" Try ", 1)[0] if " Try " in message else message  # not its advice
+            message = (f"{head.rstrip('.')}. The elements of beam {b} had turned by up to "
+                       f"{math.degrees(last):.0f}° each at load factor {lf:.4g}: the 2-node element "
+                       f"cannot follow much more than this, so more load steps do not help; about "
+                       f"{need} elements (beams.{b}.elements) would carry the full load at "
+                       f"{math.degrees(TURN_WARNING):.0f}° per element or less.")
+    return warnings, message
 
 
 #: the ``[analysis]`` keys a resumed run may change: Newton's controls, which decide how a step

@@ -232,14 +232,17 @@ def modal_summary(results, output=None) -> str:
 
 
 def solve_summary(results, output=None) -> str:
-    """Text block of a solve (static, dynamic or modal, by ``results.analysis``)."""
+    """Text block of a solve (static, dynamic or modal, by ``results.analysis``), and its
+    warnings (`beamjax.results.Results.warnings`)."""
     if results.analysis == "dynamic":
-        return dynamic_summary(results, output)
-    if results.analysis == "modal" and "modal/frequencies" in results:
-        return modal_summary(results, output)
-    if results.n_steps == 0:
-        return f"solve: {results.status}: {results.message}"
-    return static_summary(results, output)
+        text = dynamic_summary(results, output)
+    elif results.analysis == "modal" and "modal/frequencies" in results:
+        text = modal_summary(results, output)
+    elif results.n_steps == 0:
+        text = f"solve: {results.status}: {results.message}"
+    else:
+        text = static_summary(results, output)
+    return "\n".join([text] + [f"  warning: {w}" for w in results.warnings])
 
 
 class _ProgressLine:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 
 import hashlib
+import math
 from typing import Optional, Sequence
 
 import equinox as eqx
@@ -43,6 +44,8 @@ from .sections import AbstractSection
 __all__ = [
     "FrozenArray",
     "triads_from_tangents",
+    "element_turns",
+    "TURN_WARNING",
     "BeamGeometry",
     "Support",
     "Load",
@@ -130,6 +133,35 @@ def _transport(E2, t_old, t_new, xp=np):
     a, c = xp.cross(t_old, t_new), xp.dot(t_old, t_new)
     E2 = c * E2 + xp.cross(a, E2) + a * xp.dot(a, E2) / (1.0 + c)
     return _unit(E2 - xp.dot(E2, t_new) * t_new, xp)
+
+
+#: The turn per element (rad) below which the 2-node element's error, about α²/6 of the
+#: response, stays under 1 % (`element_turns`; a warning of a solve above it).
+TURN_WARNING = math.sqrt(0.06)
+
+
+def element_turns(triads, theta):
+    """The angle (rad) by which each element's current triad turns from its first node to its
+    second: the rotation between ``Λ(θ_a) E_a`` and ``Λ(θ_b) E_b`` of consecutive nodes of a beam.
+
+    The element interpolates its directors linearly between its nodes, so its error in the
+    response grows like ``α²/6`` with this angle α (a roll-up into a full circle: 2.7 % tip
+    error at α = 2π/16, estimate 2.6 %; docs/validation.md), and beyond about 60° per element the
+    interpolation cannot follow the curvature at all.
+
+    Args:
+        triads: (n, 3, 3) reference triads ``[E1 E2 E3]`` (columns) of the beam's nodes.
+        theta: (..., n, 3) total rotation vectors of the nodes.
+
+    Returns:
+        (..., n - 1) angles in [0, π].
+    """
+    R = jnp.vectorize(exp_map, signature="(3)->(3,3)")(jnp.asarray(theta)) @ jnp.asarray(triads)
+    rel = jnp.einsum("...ji,...jk->...ik", R[..., :-1, :, :], R[..., 1:, :, :])
+    cos = 0.5 * (jnp.trace(rel, axis1=-2, axis2=-1) - 1.0)
+    sin = 0.5 * jnp.linalg.norm(jnp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
+                                           rel[..., 1, 0] - rel[..., 0, 1]], axis=-1), axis=-1)
+    return jnp.arctan2(sin, cos)
 
 
 def triads_from_tangents(tangents, e2, xp=np):

@@ -23,6 +23,7 @@ HDF5 file (``beamjax.io.hdf5``).
 
 from __future__ import annotations
 
+import json
 from typing import Iterable, Optional, Sequence
 
 import equinox as eqx
@@ -57,6 +58,9 @@ class Results(eqx.Module):
         precision: dtype of the stored floats, "float64" | "float32".
         version: beamjax version that wrote them; ``jax_version``; ``scene``: the scene as TOML.
         compile_seconds, run_seconds: JAX compile time and the rest of the solve's wall time.
+        warnings: what the run found outside the model's range of accuracy (each line starts with
+            the key path to change): walls too thick for thin-walled theory, elements turned too
+            far for their interpolation, the size warnings of the scene.
     """
 
     data: dict
@@ -69,6 +73,7 @@ class Results(eqx.Module):
     scene: str = eqx.field(static=True, default="")
     compile_seconds: float = eqx.field(static=True, default=0.0)
     run_seconds: float = eqx.field(static=True, default=0.0)
+    warnings: tuple = eqx.field(static=True, default=())
 
     def __getitem__(self, path: str):
         try:
@@ -110,7 +115,8 @@ class Results(eqx.Module):
         return {"beamjax_version": self.version, "jax_version": self.jax_version,
                 "scene": self.scene, "analysis": self.analysis, "precision": self.precision,
                 "compile_seconds": self.compile_seconds, "run_seconds": self.run_seconds,
-                "status": self.status, "message": self.message, "results_version": RESULTS_VERSION}
+                "status": self.status, "message": self.message, "results_version": RESULTS_VERSION,
+                "warnings": json.dumps(list(self.warnings))}
 
 
 @eqx.filter_jit

@@ -98,7 +98,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._util import concrete_value
-from .laminate import HOOP_OPTIONS, SHEAR_OPTIONS, Laminate, mass_moments, reduced_wall_matrix
+from .laminate import (HOOP_OPTIONS, SHEAR_OPTIONS, Laminate, mass_moments, reduced_wall_matrix,
+                       total_thickness)
 from .materials import Isotropic
 
 __all__ = [
@@ -122,6 +123,8 @@ __all__ = [
     "wall_geometry",
     "TORSION_OPTIONS",
     "SOLID_TORSION_OPTIONS",
+    "THIN_WALL_LIMIT",
+    "thickness_ratio",
     "CLASSICAL_KEYS",
 ]
 
@@ -129,6 +132,13 @@ TORSION_OPTIONS = ("flow", "warping", "paper")
 SOLID_TORSION_OPTIONS = ("polar", "saint_venant")
 #: keys of ``matrix(classical=...)`` and of ``effective()``, with their 𝔻 index.
 CLASSICAL_KEYS = {"EA": 0, "EI2": 1, "EI3": 2, "GA2": 3, "GA3": 4, "GJ": 5}
+
+#: The largest wall thickness over midline size, e/b, within thin-walled theory's range (checked by
+#: `thickness_ratio`, a warning of ``beamjax check`` and ``run``). The theory integrates each wall's
+#: laminate on its midline: the bending stiffness of an isotropic square box of midline width b is
+#: then (1 + r²/4)/(1 + r²) of the solid walls' (r = e/b), 1.6 % low at 0.15 and 6 % at 0.3, and
+#: its torsion constant (4/3) r² above Bredt's thin-walled one (3 % at 0.15).
+THIN_WALL_LIMIT = 0.15
 
 # 3-point Gauss-Legendre rule on [-1, 1] (exact to degree 5).
 _GAUSS_Z = np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])
@@ -626,6 +636,24 @@ class ThinWalledSection(AbstractSection):
         """``(m, J (3,3))`` per unit length about the mass centre (F15)."""
         p = self._properties()
         return p["mass"], p["inertia"]
+
+
+def thickness_ratio(section) -> tuple[float, float, float] | None:
+    """``(e/b, e, b)`` of a concrete thin-walled section: ``e`` the thickest wall's laminate
+    thickness, ``b`` the smaller side of the midline's bounding box (the longest wall for a
+    straight contour, whose box has no height); None for other sections. Thin-walled theory holds
+    for ``e/b`` up to about `THIN_WALL_LIMIT`."""
+    if not isinstance(section, ThinWalledSection):
+        return None
+    start, end = concrete_value(section.start), concrete_value(section.end)
+    thick = [concrete_value(total_thickness(lam)) for lam in section.laminates]
+    if start is None or end is None or any(t is None for t in thick):
+        return None  # traced: checked where the section is concrete
+    sides = np.ptp(np.concatenate([start, end]), axis=0)
+    walls = np.linalg.norm(end - start, axis=-1)
+    b = float(np.min(sides)) if np.min(sides) > 1e-9 * np.max(sides) else float(np.max(walls))
+    e = float(max(np.max(t) for t in thick))
+    return e / b, e, b
 
 
 def _check_contour(where: str, a: np.ndarray, b: np.ndarray, closed: bool, torsion: str) -> None:

@@ -28,6 +28,7 @@ finished; ``status`` is ``"running"`` until :meth:`ResultsWriter.close` sets the
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from typing import Mapping
@@ -222,6 +223,7 @@ def read_results(path) -> Results:
         scene=a.get("scene", ""),
         compile_seconds=float(a.get("compile_seconds", math.nan)),
         run_seconds=float(a.get("run_seconds", math.nan)),
+        warnings=tuple(json.loads(a.get("warnings", "[]"))),
     )
 
 

@@ -312,8 +312,19 @@ class Scene(eqx.Module):
         """What ``beamjax check`` warns about (each line starts with its key path): more load or
         time steps than :data:`~beamjax.scene.schema.STEP_WARNING`, an estimated memory above
         :data:`~beamjax.scene.checks.MEMORY_WARNING` of ``available`` (bytes; default: this
-        machine's). What cannot run was refused by :func:`load_scene` already."""
-        return check_size(self.structure, self.params, available)[1]
+        machine's), walls too thick for thin-walled theory (e/b above
+        :data:`~beamjax.sections.THIN_WALL_LIMIT`). What cannot run was refused by
+        :func:`load_scene` already."""
+        out = list(check_size(self.structure, self.params, available)[1])
+        for name, section in self.sections().items():
+            ratio = _sections.thickness_ratio(section)
+            if ratio is not None and ratio[0] > _sections.THIN_WALL_LIMIT:
+                r, e, b = ratio
+                out.append(f"sections.{name}: walls {e:.4g} thick on a midline {b:.4g} across (e/b = "
+                           f"{r:.3g}) are beyond thin-walled theory (e/b <= {_sections.THIN_WALL_LIMIT}): "
+                           f"its stiffnesses are then off by more than about 2 % (the bending "
+                           f"stiffness of a square box by {1 - (1 + r * r / 4) / (1 + r * r):.1%})")
+        return out
 
     # -- text ------------------------------------------------------------------------------------
 

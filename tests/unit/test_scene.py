@@ -836,6 +836,12 @@ def test_size_is_the_built_models():
     assert size.band == band.size * band.dtype.itemsize
 
 
+def size_warnings(scene):
+    """The size warnings of ``scene`` (the walls of these test sections are thick for thin-walled
+    theory: their warnings are tested in tests/validation/test_applicability.py)."""
+    return [w for w in scene.warnings() if not w.startswith("sections.")]
+
+
 def test_memory_estimate_refuses_and_warns_with_the_numbers(monkeypatch):
     from beamjax.scene import checks
 
@@ -861,12 +867,12 @@ def test_memory_estimate_refuses_and_warns_with_the_numbers(monkeypatch):
                                f"{checks.memory_text(size.total - 1)} available on this machine; use "
                                f"fewer elements (beams.<i>.elements)")
     monkeypatch.setattr(checks, "available_memory", lambda: int(1.5 * size.total))
-    assert load_scene(d).warnings() == [
+    assert size_warnings(load_scene(d)) == [
         f"beams.0.elements: the solve needs an estimated {checks.memory_text(size.total)} of memory "
         f"({terms}), more than 50% of the {checks.memory_text(1.5 * size.total)} available on this "
         f"machine; use fewer elements (beams.<i>.elements)"]
     monkeypatch.setattr(checks, "available_memory", lambda: 3 * size.total)
-    assert load_scene(d).warnings() == []
+    assert size_warnings(load_scene(d)) == []
     assert checks.memory_text(999) == "999 B" and checks.memory_text(2.5e9) == "2.5 GB"
 
 
@@ -898,6 +904,6 @@ def test_too_many_steps_and_modes_are_refused_before_anything_is_built():
     d["beams"][0]["elements"] = 14
     d["analysis"] = {"kind": "static", "steps": 2_000_000}
     d["output"] = {"every": 1_000_000}
-    assert load_scene(d).warnings() == [
+    assert size_warnings(load_scene(d)) == [
         "analysis.steps: 2,000,000 load steps, more than 1,000,000: the run will be long; fewer steps "
         "shorten it"]
