@@ -46,6 +46,8 @@ __all__ = [
     "triads_from_tangents",
     "element_turns",
     "TURN_WARNING",
+    "bending_period",
+    "STEPS_PER_PERIOD",
     "BeamGeometry",
     "Support",
     "Load",
@@ -162,6 +164,26 @@ def element_turns(triads, theta):
     sin = 0.5 * jnp.linalg.norm(jnp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
                                            rel[..., 1, 0] - rel[..., 0, 1]], axis=-1), axis=-1)
     return jnp.arctan2(sin, cos)
+
+
+#: Fewer time steps than this per period of a beam's first bending mode (`bending_period`)
+#: resolve its flexible motion poorly (a warning of ``beamjax check`` and ``run``).
+STEPS_PER_PERIOD = 10
+
+
+def bending_period(section, length) -> float:
+    """The period (s) of a beam's first bending mode estimated as that of a clamped-free
+    Euler–Bernoulli cantilever, ``2π / (1.8751² √(EI_min / (m ℓ⁴)))``, with ``EI_min`` the smaller
+    effective bending stiffness of the section (``effective("free")``) and ``m`` its mass per
+    length: the longest first period of the usual supports (pinned-free 15.4, free-free 22.4
+    instead of 3.52 in the square-root's factor), so that a time step judged against it is judged
+    leniently. Concrete sections only (a float; inf for a massless or unbendable section)."""
+    eff = section.effective()
+    ei = min(float(eff["EI2"]), float(eff["EI3"]))
+    m = float(section.mass()[0])
+    if not (m > 0 and ei > 0 and math.isfinite(ei)):
+        return math.inf
+    return 2.0 * math.pi / (1.875104068711961**2 * math.sqrt(ei / (m * float(length) ** 4)))
 
 
 def triads_from_tangents(tangents, e2, xp=np):

@@ -18,6 +18,7 @@ from .. import model as _model
 from .. import sections as _sections
 from ..solvers import dynamic as _dynamic
 from ..solvers import static as _static
+from .._util import concrete_value, is_concrete
 from . import parse as _parse
 from . import toml as _toml
 from .checks import (FrozenDict, SceneError, check_size, check_time_step, choice, memory_text, model_size,
@@ -316,6 +317,21 @@ class Scene(eqx.Module):
         :data:`~beamjax.sections.THIN_WALL_LIMIT`). What cannot run was refused by
         :func:`load_scene` already."""
         out = list(check_size(self.structure, self.params, available)[1])
+        if self.analysis_kind == "dynamic" and is_concrete(self.params["analysis"]["dt"]):
+            dt = float(self.params["analysis"]["dt"])
+            for beam in self.beams():
+                X = concrete_value(beam.X)
+                if X is None:
+                    continue
+                length = float(np.sum(np.linalg.norm(np.diff(X, axis=0), axis=-1)))
+                period = _model.bending_period(beam.section, length)
+                if dt > period / _model.STEPS_PER_PERIOD:
+                    out.append(f"analysis.dt: {dt:.4g} s is more than 1/{_model.STEPS_PER_PERIOD} of "
+                               f"the period of beam {beam.name}'s first bending mode (about "
+                               f"{period:.4g} s, as a cantilever of its length); generalized-α then "
+                               f"resolves its flexible motion poorly (a period error of about "
+                               f"(ωh)²/12 = {(2 * np.pi * dt / period) ** 2 / 12:.0%} and numerical "
+                               f"damping of that mode): a dt of {period / 20:.3g} s or less follows it")
         for name, section in self.sections().items():
             ratio = _sections.thickness_ratio(section)
             if ratio is not None and ratio[0] > _sections.THIN_WALL_LIMIT:

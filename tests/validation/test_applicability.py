@@ -8,6 +8,8 @@
   α²/6 estimate is checked against the true tip error, and the warning is stored in the results
   file. With 4 elements the solve stops near load factor 0.63 however many load steps it gets; its
   message says so and names an element count, which then carries the full load.
+* A time step too long for the first bending mode: the period estimate against the modal solve of
+  the clamped link, and the warning of a pendulum at dt = 0.1 s (none at 1 ms).
 """
 
 import math
@@ -95,3 +97,31 @@ def test_a_roll_up_of_too_few_elements_says_that_elements_not_load_steps_are_mis
     enough = beamjax.solve(beamjax.load_scene(_rollup(int(m[2]))))
     assert enough.status == "success" and enough.warnings == ()
     assert np.linalg.norm(enough["beams/b/x"][-1, -1]) / L < 0.01
+
+
+def _pendulum(dt, kind="dynamic"):
+    d = {"materials": {"steel": {"kind": "isotropic", "E": E, "nu": NU, "density": 7850.0}},
+         "sections": {"s": {"shape": "rectangle", "width": B, "height": H, "material": "steel"}},
+         "beams": [{"name": "link", "points": [[0, 0, 0], [L, 0, 0]], "elements": 16, "section": "s"}],
+         "joints": [{"kind": "hinge", "a": "ground", "b": "link:start", "axis": [0, 1, 0]}],
+         "gravity": {"g": [0, 0, -9.81]},
+         "analysis": {"kind": "dynamic", "t_end": 1.0, "dt": dt}}
+    if kind == "modal":  # the link clamped: the cantilever whose period the warning estimates
+        d.pop("joints"), d.pop("gravity")
+        d["supports"] = [{"at": "link:start", "fix": "all"}]
+        d["analysis"] = {"kind": "modal", "modes": 1}
+    return d
+
+
+def test_a_time_step_too_long_for_the_first_bending_mode_is_warned_about():
+    from beamjax.model import bending_period
+
+    scene = beamjax.load_scene(_pendulum(1e-3))
+    assert scene.warnings() == []
+    period = bending_period(scene.sections()["s"], L)
+    f1 = float(beamjax.solve(beamjax.load_scene(_pendulum(0, "modal")))["modal/frequencies"][0])
+    assert abs(period * f1 - 1) < 0.01, (period, 1 / f1)  # the clamped link's first mode
+    (line,) = beamjax.load_scene(_pendulum(0.1)).warnings()
+    assert line.startswith(f"analysis.dt: 0.1 s is more than 1/10 of the period of beam link's first "
+                           f"bending mode (about {period:.4g} s, as a cantilever of its length)")
+    assert line.endswith(f"a dt of {period / 20:.3g} s or less follows it")
