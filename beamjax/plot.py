@@ -247,15 +247,19 @@ def _outline(section) -> Optional[list]:
         return [np.array([[w, h], [w, -h], [-w, -h], [-w, h], [w, h]])]
     if not isinstance(section, ThinWalledSection):
         return None
+    from .sections import contour_points
+
     c = np.asarray(section.mass_centre(), float)
     a, b = np.asarray(section.start, float) - c, np.asarray(section.end, float) - c
-    lines, current = [], [a[0], b[0]]
+    u = np.linspace(0.0, 1.0, 17 if section.curved else 2)  # arcs drawn through 17 points
+    pts = np.asarray(contour_points(a, b, np.asarray(section.sweep, float), u)[0])  # (W, P, 2)
+    lines, current = [], list(pts[0])
     for w in range(1, len(a)):  # chain walls that continue each other
         if np.allclose(a[w], current[-1], atol=1e-9 * (1.0 + np.abs(a).max())):
-            current.append(b[w])
+            current.extend(pts[w, 1:])
         else:
             lines.append(np.array(current))
-            current = [a[w], b[w]]
+            current = list(pts[w])
     lines.append(np.array(current))
     return lines
 

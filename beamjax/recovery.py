@@ -37,8 +37,8 @@ import numpy as np
 
 from .element import element_strains
 from .laminate import Laminate, abd, ply_interfaces, qbar_shear, total_thickness
-from .sections import (ThinWalledSection, flow_terms, flow_wall_matrix, strain_map, torsion_column,
-                       wall_geometry)
+from .sections import (ThinWalledSection, _contour, contour_points, flow_terms, flow_wall_matrix, strain_map,
+                       torsion_column)
 
 __all__ = ["PlyRecovery", "FAILURE_CRITERIA", "recover", "failure_index", "strength_ratio",
            "section_failure", "element_strains_of", "RECOVERY_POINTS"]
@@ -83,30 +83,29 @@ class PlyRecovery(eqx.Module):
 
 
 def _wall_frames(section: ThinWalledSection):
-    """Contour relative to the mass centre (the pole of 𝔻), the recovery points and tangents."""
+    """The contour relative to the mass centre (the pole of 𝔻, `_contour`), the recovery points
+    and their tangents (W, P, 2) and the mass centre."""
     c = section.mass_centre()
     start, end = section.start - c, section.end - c
-    L, t, _, _ = wall_geometry(start, end)
-    frac = jnp.asarray(RECOVERY_POINTS, L.dtype)
-    xi = start[:, None, :] + (frac[None, :, None] * L[:, None, None]) * t[:, None, :]  # (W,P,2)
-    return start, end, L, t, xi, c
+    xi, t, _ = contour_points(start, end, section.sweep, jnp.asarray(RECOVERY_POINTS, start.dtype))
+    return _contour(start, end, section.sweep, section.curved), t, xi, c
 
 
 def _membrane_state(section: ThinWalledSection, eps):
     """(W, P, 4) kept wall strains ``[ε_xx, γ_xs, κ_xx, κ_xs]`` and (W, P) ``γ_xn``."""
-    start, end, L, t, xi, _ = _wall_frames(section)
+    geo, t, xi, _ = _wall_frames(section)
     C = section.wall_matrices()
-    col = torsion_column(start, end, C, xi, section.closed, section.torsion)
-    e5 = strain_map(xi, jnp.broadcast_to(t[:, None, :], xi.shape), col) @ eps  # (W,P,5)
+    col = torsion_column(xi, t, C, geo["L"], geo["area"], section.closed, section.torsion)
+    e5 = strain_map(xi, t, col) @ eps  # (W,P,5)
     if section.torsion != "flow":  # [ε_xx, γ_xs, γ_xn, κ_xx, κ_xs] = 𝒯 ε
         return e5[..., jnp.array([0, 1, 3, 4])], e5[..., 2]
     o = e5[..., jnp.array([0, 3, 4])]  # rows 0, 3, 4 are o = Ψ ε
     _, c, a66 = flow_wall_matrix(C)
-    flow = flow_terms(start, end, C, section.closed)
+    flow = flow_terms(geo, C, section.closed)
     q = jnp.dot(flow["a"], eps) / flow["phi"] if section.closed else 0.0
     mu = flow["M_inv"] @ (flow["G"] @ eps)
-    n_xs = q + a66 * (t @ mu)  # (W,) constant along each straight wall
-    g_xs = (n_xs[:, None] - jnp.einsum("wa,wpa->wp", c, o)) / a66[:, None]
+    n_xs = q + a66[:, None] * (t @ mu)  # (W, P): constant along each straight wall
+    g_xs = (n_xs - jnp.einsum("wa,wpa->wp", c, o)) / a66[:, None]
     kept = jnp.stack([o[..., 0], g_xs, o[..., 1], o[..., 2]], axis=-1)
     return kept, jnp.zeros_like(g_xs)
 
@@ -213,7 +212,7 @@ def recover(section: ThinWalledSection, eps) -> PlyRecovery:
         walls.append((full, gam, _pad(n, K, 0), _pad(strain, K, 1), _pad(stress, K, 1), _pad(trans, K, 1),
                       _pad(strength, K, 0, 1.0), jnp.arange(K) < lam.n_plies))
     full, gam, n, strain, stress, trans, strength, mask = (jnp.stack(parts) for parts in zip(*walls))
-    _, _, _, _, xi, c = _wall_frames(section)
+    _, _, xi, c = _wall_frames(section)
     return PlyRecovery(points=xi + c, wall_strains=full, transverse_strain=gam, n=n, strain=strain,
                        stress=stress, transverse_stress=trans, strength=strength, ply_mask=mask)
 

@@ -26,11 +26,12 @@ axis ``E1`` pointing at the viewer. By (F11) ``E_xx = ε + ξ3 κ2 + ξ2 κ3 + .
 
 Thin-walled contours and the ply convention
 -------------------------------------------
-A :class:`ThinWalledSection` is a list of straight walls ``P^a_w -> P^b_w`` (F10), each with its own
-:class:`~beamjax.laminate.Laminate`. On a wall, ``t = (P^b - P^a)/L`` is the contour tangent ``s``
-and ``ν = (-t3, t2)`` the wall normal ``n = x × s``. The laminate's plies run from ``n = -e/2`` to
-``n = +e/2`` and its ply angles are measured from ``x`` toward ``s`` (positive about ``n``), as in
-:mod:`beamjax.laminate`.
+A :class:`ThinWalledSection` is a list of walls ``P^a_w -> P^b_w`` (F10), each with its own
+:class:`~beamjax.laminate.Laminate`, straight or a circular arc that turns the contour tangent
+clockwise by its ``sweep``. On a wall, ``t`` is the contour tangent ``s`` (``(P^b - P^a)/L`` on a
+straight wall) and ``ν = (-t3, t2)`` the wall normal ``n = x × s``. The laminate's plies run from
+``n = -e/2`` to ``n = +e/2`` and its ply angles are measured from ``x`` toward ``s`` (positive
+about ``n``), as in :mod:`beamjax.laminate`.
 
 * **Closed cells are traversed clockwise** (seen with E1 toward the viewer, E2 right, E3 up), so
   that ``ν`` points **outward**: the first ply is then the inner face and the angle is positive
@@ -56,7 +57,10 @@ Section theories (``torsion=``)
 ``hoop``, ``shear`` and ``shear_correction`` are passed to
 :func:`~beamjax.laminate.reduced_wall_matrix` (``"Nss"``/``"Nss_Mss"``, ``"AH55"``/``"Nsn"``).
 All integrals along a straight wall are polynomials of degree <= 4 in ``s`` and are evaluated by the
-exact 3-point Gauss-Legendre rule of (F13), vectorised over walls.
+exact 3-point Gauss-Legendre rule of (F13), vectorised over walls. Along an arc the integrands are
+smooth functions of the arc length (the tangent turns): a section with an arc integrates every
+wall with ``ARC_POINTS`` Gauss-Legendre points, which for arcs of up to a quarter turn is exact to
+round-off (an isotropic tube of four quarter arcs matches its closed forms to 1e-13).
 
 Signs of the CAS and CUS couplings ([30]_4 box, flow theory; numbers in docs/validation.md)
 -------------------------------------------------------------------------------------------
@@ -121,6 +125,8 @@ __all__ = [
     "flow_terms",
     "torsion_column",
     "wall_geometry",
+    "contour_points",
+    "ARC_POINTS",
     "TORSION_OPTIONS",
     "SOLID_TORSION_OPTIONS",
     "THIN_WALL_LIMIT",
@@ -143,6 +149,9 @@ THIN_WALL_LIMIT = 0.15
 # 3-point Gauss-Legendre rule on [-1, 1] (exact to degree 5).
 _GAUSS_Z = np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])
 _GAUSS_W = np.array([5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0])
+#: Gauss-Legendre points per wall of a section with a curved wall.
+ARC_POINTS = 16
+_ARC_Z, _ARC_W = np.polynomial.legendre.leggauss(ARC_POINTS)
 
 # ------------------------------------------------------------------------------------------------
 # Validation helpers (concrete values only; tracers pass)
@@ -301,35 +310,62 @@ def wall_geometry(start, end):
     return L, t, nu, 0.5 * (start + end)
 
 
-def _gauss_points(start, t, L):
-    """Gauss points ξ̄ (W,3,2) and weights L/2 w_g (W,3) on every wall."""
-    s = 0.5 * L[:, None] * (1.0 + _GAUSS_Z[None, :])
-    xi = start[:, None, :] + s[..., None] * t[:, None, :]
-    return xi, 0.5 * L[:, None] * _GAUSS_W[None, :]
+def contour_points(start, end, sweep, u):
+    """Points and tangents at the parameters ``u`` along every wall of a contour.
+
+    A wall runs from ``start`` to ``end`` along a circular arc whose tangent turns clockwise (seen
+    with E1 toward the viewer) by ``sweep`` (rad; 0: a straight wall; |sweep| < 2π), so that the
+    arcs of a clockwise cell with positive sweeps bulge outward. With the chord ``c = end - start``
+    at angle α, the tangent angle is ``φ(u) = α + sweep/2 - sweep·u`` and the arc length
+    ``L = |c| / sinc(sweep/2)``; ``ξ(u) = start + L u sinc(sweep·u/2) (cos, sin)(α + sweep/2 -
+    sweep·u/2)``, which is smooth in the sweep through 0 (``sinc(x) = sin(x)/x``).
+
+    Args:
+        start, end: (W, 2) wall end points; sweep: (W,) turning angles (rad); u: (P,) in [0, 1].
+
+    Returns:
+        ``(xi (W,P,2), t (W,P,2), L (W,))``: points, unit tangents and arc lengths.
+    """
+    c = end - start
+    alpha = jnp.arctan2(c[:, 1], c[:, 0])
+    L = jnp.sqrt(jnp.sum(c * c, axis=-1)) / jnp.sinc(0.5 * sweep / jnp.pi)
+    bu = sweep[:, None] * jnp.asarray(u, start.dtype)[None, :]  # (W, P)
+    phi0 = (alpha + 0.5 * sweep)[:, None]
+    mean = phi0 - 0.5 * bu
+    arm = L[:, None] * jnp.asarray(u, start.dtype)[None, :] * jnp.sinc(0.5 * bu / jnp.pi)
+    xi = start[:, None, :] + arm[..., None] * jnp.stack([jnp.cos(mean), jnp.sin(mean)], axis=-1)
+    t = jnp.stack([jnp.cos(phi0 - bu), jnp.sin(phi0 - bu)], axis=-1)
+    return xi, t, L
 
 
-def _signed_area(start, end):
-    """Signed area ``A_e = ½ ∮ r_n ds`` of a closed contour (negative when clockwise)."""
-    return 0.5 * jnp.sum(start[:, 0] * end[:, 1] - start[:, 1] * end[:, 0])
+def _contour(start, end, sweep, curved: bool) -> dict:
+    """The quadrature of a contour: Gauss points ``xi`` (W,P,2), tangents ``t`` and normals ``nu``
+    (W,P,2), weights ``w`` (W,P) (ds), arc lengths ``L`` (W,) and the signed enclosed area
+    ``area = ½ ∮ r_n ds`` (negative when clockwise; meaningful for a closed contour). Straight
+    walls (``curved`` False, static): the exact 3-point rule; else ``ARC_POINTS`` on every wall."""
+    if curved:
+        xi, t, L = contour_points(start, end, sweep, 0.5 * (1.0 + _ARC_Z))
+        w = 0.5 * L[:, None] * _ARC_W[None, :]
+    else:
+        L, t1, _, _ = wall_geometry(start, end)
+        xi = start[:, None, :] + (0.5 * L[:, None] * (1.0 + _GAUSS_Z[None, :]))[..., None] * t1[:, None, :]
+        t = jnp.broadcast_to(t1[:, None, :], xi.shape)
+        w = 0.5 * L[:, None] * _GAUSS_W[None, :]
+    nu = jnp.stack([-t[..., 1], t[..., 0]], axis=-1)
+    r_n = xi[..., 0] * t[..., 1] - xi[..., 1] * t[..., 0]
+    return {"xi": xi, "t": t, "nu": nu, "w": w, "L": L, "r_n": r_n, "area": 0.5 * jnp.sum(w * r_n)}
 
 
-def _thin_mass(start, end, mu):
-    """(m, s (2,), I about the input origin (2,2)) of a thin-walled contour (F15), mu (W,3)."""
-    L, t, nu, mid = wall_geometry(start, end)
-    mu0, mu1, mu2 = mu[:, 0], mu[:, 1], mu[:, 2]
-    m = jnp.sum(mu0 * L)
-    s = jnp.sum(L[:, None] * (mu0[:, None] * mid + mu1[:, None] * nu), axis=0)
-    outer = lambda a, b: a[:, :, None] * b[:, None, :]  # noqa: E731
-    second = outer(mid, mid) + (L**2 / 12.0)[:, None, None] * outer(t, t)
-    second_moment = jnp.sum(
-        L[:, None, None]
-        * (
-            mu0[:, None, None] * second
-            + mu1[:, None, None] * (outer(mid, nu) + outer(nu, mid))
-            + mu2[:, None, None] * outer(nu, nu)
-        ),
-        axis=0,
-    )
+def _thin_mass(geo, mu):
+    """(m, s (2,), I about the input origin (2,2)) of a thin-walled contour (F15), mu (W,3):
+    ``∫ μ0 ds``, ``∫ (μ0 ξ + μ1 ν) ds``, ``∫ (μ0 ξξ + μ1 (ξν + νξ) + μ2 νν) ds``."""
+    xi, nu, w = geo["xi"], geo["nu"], geo["w"]
+    mu0, mu1, mu2 = (mu[:, k, None] * w for k in range(3))  # (W, P) each
+    m = jnp.sum(mu0)
+    s = jnp.einsum("wp,wpa->a", mu0, xi) + jnp.einsum("wp,wpa->a", mu1, nu)
+    second_moment = (jnp.einsum("wp,wpa,wpb->ab", mu0, xi, xi)
+                     + jnp.einsum("wp,wpa,wpb->ab", mu1, xi, nu) + jnp.einsum("wp,wpa,wpb->ab", mu1, nu, xi)
+                     + jnp.einsum("wp,wpa,wpb->ab", mu2, nu, nu))
     return m, s, second_moment
 
 
@@ -342,40 +378,40 @@ def _inertia_tensor(second_moment) -> jax.Array:
     )
 
 
-def torsion_column(start, end, C, xi, closed: bool, torsion: str) -> jax.Array:
-    """The ``κ1`` column ``(𝒯_15, 𝒯_25, 𝒯_45)`` of the strain map (F12) at points ``xi`` (W, P, 2)
-    of the walls of a contour whose pole is the origin, (W, P, 3): ``(r_n, r_t, -1)`` for
-    ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of a closed cell (0 for open walls) for
-    ``"warping"``; ``(r_n, 0, -2)`` for ``"flow"``, which keeps r_n in the γ_xs row (F14a)."""
-    L, t, _, _ = wall_geometry(start, end)
-    r_n = start[:, 0] * t[:, 1] - start[:, 1] * t[:, 0]  # constant along a straight wall
+def torsion_column(xi, t, C, L, area, closed: bool, torsion: str) -> jax.Array:
+    """The ``κ1`` column ``(𝒯_15, 𝒯_25, 𝒯_45)`` of the strain map (F12) at points ``xi`` with
+    tangents ``t`` (W, P, 2) on the walls of a contour whose pole is the origin, (W, P, 3):
+    ``(r_n, r_t, -1)`` for ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of a closed cell
+    (0 for open walls) for ``"warping"``; ``(r_n, 0, -2)`` for ``"flow"``, which keeps r_n in the
+    γ_xs row (F14a). ``r_n = ξ2 t3 - ξ3 t2`` (constant along a straight wall); ``L`` (W,) the
+    wall lengths and ``area`` the signed enclosed area (`_contour`) give ψ."""
+    r_n = xi[..., 0] * t[..., 1] - xi[..., 1] * t[..., 0]
     ones = jnp.ones(xi.shape[:2], xi.dtype)
     if torsion == "paper":
-        return jnp.stack([r_n[:, None] * ones, jnp.einsum("wpa,wa->wp", xi, t), -ones], axis=-1)
+        return jnp.stack([r_n, jnp.sum(xi * t, axis=-1), -ones], axis=-1)
     if torsion == "flow":
         k15 = r_n
     elif closed:
         a66 = C[:, 1, 1]
-        k15 = 2.0 * _signed_area(start, end) / (a66 * jnp.sum(L / a66))
+        k15 = (2.0 * area / (a66 * jnp.sum(L / a66)))[:, None] * ones
     else:
-        k15 = jnp.zeros_like(r_n)
-    return jnp.stack([k15[:, None] * ones, 0.0 * ones, -2.0 * ones], axis=-1)
+        k15 = 0.0 * ones
+    return jnp.stack([k15, 0.0 * ones, -2.0 * ones], axis=-1)
 
 
-def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
-    """𝔻 (9,9) of a thin-walled contour whose pole is the origin; C (W,5,5) per wall.
+def _thin_stiffness(geo, C, closed: bool, torsion: str) -> jax.Array:
+    """𝔻 (9,9) of a thin-walled contour whose pole is the origin (`_contour`); C (W,5,5) per wall.
 
     ``torsion="paper"``: (F12)-(F13); ``"warping"``: (F14); ``"flow"``: (F14a)-(F14e).
     """
-    L, t, _, _ = wall_geometry(start, end)
-    xi, wts = _gauss_points(start, t, L)  # (W,3,2), (W,3)
+    xi, t, wts = geo["xi"], geo["t"], geo["w"]
     if torsion != "flow":
-        F = _strain_fields(xi, t[:, None, :], torsion_column(start, end, C, xi, closed, torsion))  # (W,3,14)
-        T = jnp.einsum("wgk,kij->wgij", F, _T_BASIS)  # (W,3,5,9)
+        col = torsion_column(xi, t, C, geo["L"], geo["area"], closed, torsion)
+        T = jnp.einsum("wgk,kij->wgij", _strain_fields(xi, t, col), _T_BASIS)  # (W,P,5,9)
         D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, T, C, T)
         return 0.5 * (D + D.T)
 
-    flow = flow_terms(start, end, C, closed)
+    flow = flow_terms(geo, C, closed)
     D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, flow["Psi"], flow_wall_matrix(C)[0], flow["Psi"])
     D = D + flow["G"].T @ flow["M_inv"] @ flow["G"]
     if closed:
@@ -383,27 +419,26 @@ def _thin_stiffness(start, end, C, closed: bool, torsion: str) -> jax.Array:
     return 0.5 * (D + D.T)
 
 
-def flow_terms(start, end, C, closed: bool) -> dict:
+def flow_terms(geo, C, closed: bool) -> dict:
     """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
-    origin: ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors for an open contour),
-    ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear flow of wall w is
-    ``N_xs = q + Ā66_w t_w · μ``; and ``Psi`` (W, 3, 3, 9), the map to ``o`` at the walls' Gauss
-    points."""
-    L, t, _, _ = wall_geometry(start, end)
-    xi, wts = _gauss_points(start, t, L)
-    F = _strain_fields(xi, t[:, None, :], torsion_column(start, end, C, xi, closed, "flow"))  # (W,3,14)
+    origin (``geo`` from `_contour`): ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors
+    for an open contour), ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear
+    flow of wall w at a point with tangent t is ``N_xs = q + Ā66_w t · μ``; and ``Psi``
+    (W, P, 3, 9), the map to ``o`` at the walls' Gauss points."""
+    xi, t, wts, L = geo["xi"], geo["t"], geo["w"], geo["L"]
+    F = _strain_fields(xi, t, torsion_column(xi, t, C, L, geo["area"], closed, "flow"))  # (W,P,14)
     _, c, a66 = flow_wall_matrix(C)
-    Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,3,3,9)
-    T1 = jnp.einsum("wgk,kj->wgj", F, _T1_BASIS)  # (W,3,9) γ_xs row: [0,0,0,t2,t3,r_n,0,0,0]
-    M = jnp.einsum("w,w,wa,wb->ab", L, a66, t, t)
-    flux = a66[:, None, None] * T1 + jnp.einsum("wa,wgaj->wgj", c, Psi)  # (W,3,9)
-    G = jnp.einsum("wg,wk,wgj->kj", wts, t, flux)  # (2,9)
+    Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,P,3,9)
+    T1 = jnp.einsum("wgk,kj->wgj", F, _T1_BASIS)  # (W,P,9) γ_xs row: [0,0,0,t2,t3,r_n,0,0,0]
+    M = jnp.einsum("wg,w,wga,wgb->ab", wts, a66, t, t)
+    flux = a66[:, None, None] * T1 + jnp.einsum("wa,wgaj->wgj", c, Psi)  # (W,P,9)
+    G = jnp.einsum("wg,wgk,wgj->kj", wts, t, flux)  # (2,9)
     M_inv = jnp.stack([jnp.stack([M[1, 1], -M[0, 1]]), jnp.stack([-M[0, 1], M[0, 0]])]) / (
         M[0, 0] * M[1, 1] - M[0, 1] ** 2)
     phi = jnp.sum(L / a66)
     if closed:
         a = (jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None])
-             + 2.0 * _signed_area(start, end) * _E_KAPPA1)
+             + 2.0 * geo["area"] * _E_KAPPA1)
     else:
         a = jnp.zeros(9, C.dtype)
     return {"a": a, "phi": phi, "G": G, "M_inv": M_inv, "Psi": Psi}
@@ -428,12 +463,12 @@ def _wall_data(laminates: tuple, hoop: str, shear: str, shear_correction):
     return C, mu
 
 
-@functools.partial(jax.jit, static_argnums=(4, 5))
-def _thin_properties(start, end, C, mu, closed: bool, torsion: str) -> dict:
+@functools.partial(jax.jit, static_argnums=(5, 6, 7))
+def _thin_properties(start, end, sweep, C, mu, closed: bool, torsion: str, curved: bool) -> dict:
     """𝔻, m, J about the mass centre and the mass centre (input coordinates) of a contour."""
-    m, s, I0 = _thin_mass(start, end, mu)
+    m, s, I0 = _thin_mass(_contour(start, end, sweep, curved), mu)
     c = s / m
-    D = _thin_stiffness(start - c, end - c, C, closed, torsion)
+    D = _thin_stiffness(_contour(start - c, end - c, sweep, curved), C, closed, torsion)
     # parallel-axis shift of I_ab = ∫ρ ξa ξb to the mass centre
     J = _inertia_tensor(I0 - m * jnp.outer(c, c))
     return {"stiffness": D, "mass": m, "inertia": J, "mass_centre": c}
@@ -530,7 +565,8 @@ class AbstractSection(eqx.Module):
 
 
 class ThinWalledSection(AbstractSection):
-    """Thin-walled section of W straight walls, each with its own laminate (docs/formulation.md §3).
+    """Thin-walled section of W walls, straight or circular arcs, each with its own laminate
+    (docs/formulation.md §3).
 
     Args:
         start: (W, 2) wall start points ``P^a_w`` (input coordinates, e.g. m; midline).
@@ -542,15 +578,21 @@ class ThinWalledSection(AbstractSection):
             counter-clockwise list reversed for you.
         torsion: ``"flow"`` (default, §3.1), ``"warping"`` (F14) or ``"paper"`` (F12).
         hoop, shear, shear_correction: options of :func:`~beamjax.laminate.reduced_wall_matrix`.
+        sweep: optional (W,) angle (rad) by which each wall's tangent turns clockwise from start
+            to end: 0 a straight wall (default), otherwise a circular arc (`contour_points`;
+            |sweep| < 2π).
 
-    The points are differentiable leaves; the options are static. 𝔻 and the inertia are computed
+    The points and sweeps are differentiable leaves; the options are static, and so is whether
+    any wall is curved (``curved``: a traced sweep counts as curved). 𝔻 and the inertia are computed
     about the mass centre (the contour is shifted by :meth:`mass_centre`).
     """
 
     start: jax.Array
     end: jax.Array
+    sweep: jax.Array
     laminates: tuple
     closed: bool = eqx.field(static=True)
+    curved: bool = eqx.field(static=True)
     torsion: str = eqx.field(static=True)
     hoop: str = eqx.field(static=True)
     shear: str = eqx.field(static=True)
@@ -566,6 +608,7 @@ class ThinWalledSection(AbstractSection):
         hoop: str = "Nss",
         shear: str = "AH55",
         shear_correction=None,
+        sweep=None,
     ):
         where = "ThinWalledSection"
         start = jnp.asarray(start, dtype=float)
@@ -579,6 +622,13 @@ class ThinWalledSection(AbstractSection):
                 f"{where}: end must have the shape of start {start.shape}, got {end.shape}"
             )
         W = start.shape[0]
+        sweep = jnp.zeros(W, start.dtype) if sweep is None else jnp.asarray(sweep, dtype=float)
+        if sweep.shape != (W,):
+            raise ValueError(f"{where}: sweep must have one angle per wall, shape ({W},), got {sweep.shape}")
+        sw = concrete_value(sweep)
+        if sw is not None and not np.all(np.abs(sw) < 2 * np.pi):
+            raise ValueError(f"{where}: sweep {sw.tolist()} is invalid: each wall's turn must be finite "
+                             "and below a full turn, |sweep| < 2π rad")
         if isinstance(laminates, Laminate):
             laminates = (laminates,) * W
         laminates = tuple(laminates)
@@ -596,11 +646,14 @@ class ThinWalledSection(AbstractSection):
             _check_positive(where, "shear_correction", shear_correction)
             shear_correction = float(shear_correction)
         closed = bool(closed)
+        curved = sw is None or bool(np.any(sw != 0))
         a, b = concrete_value(start), concrete_value(end)
-        if a is not None and b is not None:
-            _check_contour(where, a, b, closed, torsion)
+        if a is not None and b is not None and sw is not None:
+            _check_contour(where, a, b, sw, closed, torsion)
         self.start = start
         self.end = end
+        self.sweep = sweep
+        self.curved = curved
         self.laminates = laminates
         self.closed = closed
         self.torsion = torsion
@@ -622,7 +675,8 @@ class ThinWalledSection(AbstractSection):
 
     def _properties(self) -> dict:
         C, mu = self._wall_data()
-        return _thin_properties(self.start, self.end, C, mu, self.closed, self.torsion)
+        return _thin_properties(self.start, self.end, self.sweep, C, mu, self.closed, self.torsion,
+                                self.curved)
 
     def mass_centre(self) -> jax.Array:
         """(2,) mass centre ``s/m`` of (F15), input coordinates (includes the ``μ1 ν`` term)."""
@@ -656,8 +710,9 @@ def thickness_ratio(section) -> tuple[float, float, float] | None:
     return e / b, e, b
 
 
-def _check_contour(where: str, a: np.ndarray, b: np.ndarray, closed: bool, torsion: str) -> None:
-    """Validate concrete wall end points (W,2)."""
+def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, closed: bool,
+                   torsion: str) -> None:
+    """Validate concrete wall end points (W,2) and sweeps (W,)."""
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise ValueError(f"{where}: wall end points must be finite")
     L = np.linalg.norm(b - a, axis=-1)
@@ -669,10 +724,10 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, closed: bool, torsi
         )
     W = a.shape[0]
     if closed:
-        if W < 3:
+        if W < (2 if np.any(sweep) else 3):
             raise ValueError(
-                f"{where}: closed=True needs a cell of at least 3 walls (3 distinct points), got "
-                f"{W} wall(s); use closed=False for an open contour"
+                f"{where}: closed=True needs a cell of at least 3 walls (3 distinct points), or 2 "
+                f"when a wall is an arc, got {W} wall(s); use closed=False for an open contour"
             )
         gap = np.linalg.norm(b - np.roll(a, -1, axis=0), axis=-1)
         for w in np.flatnonzero(gap > 1e-9 * size):
@@ -681,7 +736,8 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, closed: bool, torsi
                 f"starts at {a[(w + 1) % W].tolist()}; a closed cell needs end[w] == start[w+1] "
                 "and end[-1] == start[0] (or use closed=False)"
             )
-        area = 0.5 * float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        area = float(_contour(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
+                              bool(np.any(sweep)))["area"])
         if abs(area) <= 1e-12 * size**2:
             raise ValueError(f"{where}: closed=True but the cell encloses no area")
         if area > 0:
@@ -691,8 +747,9 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, closed: bool, torsi
                 "outward. Reverse the walls, or build it with polygon(), which does that"
             )
     if torsion == "flow":
-        t = (b - a) / L[:, None]
-        if np.linalg.matrix_rank(t.T @ t, tol=1e-10) < 2:
+        t = np.asarray(_contour(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
+                                bool(np.any(sweep)))["t"]).reshape(-1, 2)
+        if np.linalg.matrix_rank(t.T @ t / len(t), tol=1e-10) < 2:
             raise ValueError(
                 f"{where}: torsion='flow' needs walls in at least two directions (its shear matrix "
                 "M is singular when all walls are parallel); use torsion='warping' or 'paper'"
@@ -711,8 +768,8 @@ def _thin_options(where: str, options: dict) -> dict:
     return options
 
 
-def polygon(points, laminates, closed: bool = False, **options) -> ThinWalledSection:
-    """Thin-walled section of straight walls through ``points``.
+def polygon(points, laminates, closed: bool = False, sweeps=None, **options) -> ThinWalledSection:
+    """Thin-walled section of walls through ``points``, straight or circular arcs.
 
     Args:
         points: (N, 2) midline points ``(ξ2, ξ3)``. Open (``closed=False``): N-1 walls
@@ -724,6 +781,10 @@ def polygon(points, laminates, closed: bool = False, **options) -> ThinWalledSec
             cells are traversed clockwise, §3), and the laminate list with it, so that each wall
             keeps the laminate given for it; laminates are always read with ``n`` outward.
             Orientation is only detected for concrete points (traced points must be clockwise).
+        sweeps: optional angle (degrees) per wall by which the wall's tangent turns clockwise
+            from its first point to its second (seen with E1 toward the viewer): 0 a straight
+            wall, otherwise a circular arc through both points (positive sweeps bulge outward on
+            a clockwise cell). Reversing a counter-clockwise cell reverses and negates them.
         **options: ``torsion``, ``hoop``, ``shear``, ``shear_correction`` (see
             :class:`ThinWalledSection`).
     """
@@ -736,7 +797,9 @@ def polygon(points, laminates, closed: bool = False, **options) -> ThinWalledSec
     if closed and p is not None and pts.shape[0] > 1 and np.array_equal(p[0], p[-1]):
         pts, p = pts[:-1], p[:-1]
     n = pts.shape[0]
-    need = 3 if closed else 2
+    given = None if sweeps is None else concrete_value(sweeps)
+    curved = sweeps is not None and (given is None or bool(np.any(given != 0)))
+    need = (2 if curved else 3) if closed else 2  # two points close a cell when a wall is an arc
     if n < need:
         raise ValueError(
             f"{where}: points has {n} point(s); {'a closed' if closed else 'an open'} "
@@ -757,17 +820,22 @@ def polygon(points, laminates, closed: bool = False, **options) -> ThinWalledSec
         raise ValueError(
             f"{where}: laminates has {len(laminates)} entries for {W} walls; need 1 or {W}"
         )
+    sweep = jnp.zeros(W) if sweeps is None else jnp.deg2rad(jnp.asarray(sweeps, dtype=float))
+    if sweep.shape != (W,):
+        raise ValueError(f"{where}: sweeps must have one angle per wall ({W}), got shape {sweep.shape}")
     if closed:
-        if p is not None:
+        sw = concrete_value(sweep)
+        if p is not None and sw is not None:
             q = np.roll(p, -1, axis=0)
-            area = 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
+            area = float(_contour(jnp.asarray(p), jnp.asarray(q), jnp.asarray(sw), bool(np.any(sw)))["area"])
             if area > 0:  # counter-clockwise: reverse; wall i (p_i -> p_i+1) becomes p_i+1 -> p_i
                 pts = pts[::-1]
                 laminates = laminates[-2::-1] + laminates[-1:]
+                sweep = -jnp.concatenate([sweep[-2::-1], sweep[-1:]])
         start, end = pts, jnp.roll(pts, -1, axis=0)
     else:
         start, end = pts[:-1], pts[1:]
-    return ThinWalledSection(start, end, laminates, closed=closed, **options)
+    return ThinWalledSection(start, end, laminates, closed=closed, sweep=sweep, **options)
 
 
 def box(width, height, laminate=None, walls: Mapping | None = None, **options) -> ThinWalledSection:
@@ -811,27 +879,34 @@ def box(width, height, laminate=None, walls: Mapping | None = None, **options) -
     return ThinWalledSection(pts, jnp.roll(pts, -1, axis=0), tuple(lams), closed=True, **options)
 
 
-def tube(radius, laminate, n_sides: int = 64, **options) -> ThinWalledSection:
-    """Circular tube approximated by a regular polygon of ``n_sides`` straight walls.
+def tube(radius, laminate, n_sides: int | None = None, **options) -> ThinWalledSection:
+    """Circular tube of midline radius ``R``: four quarter-circle walls (exact), or a regular
+    polygon of ``n_sides`` straight walls.
 
     Args:
-        radius: circumradius ``R`` of the polygon (> 0): the vertices lie on the midline circle.
+        radius: midline radius ``R`` (> 0); the polygon's vertices lie on the midline circle.
         laminate: Laminate of every wall.
-        n_sides: number of walls (integer >= 3).
+        n_sides: None (default): the circle itself; an integer >= 3: the inscribed regular polygon
+            (for comparison: its stiffnesses converge to the circle's like 1/n²).
         **options: ``torsion``, ``hoop``, ``shear``, ``shear_correction``.
 
-    The vertices are ``R (cos φ_k, sin φ_k)``, ``φ_k = π/2 - 2πk/n`` (clockwise from the top).
+    The walls start at ``R (cos φ_k, sin φ_k)``, ``φ_k = π/2 - 2πk/n`` (clockwise from the top;
+    n = 4 for the circle).
     """
     where = "tube"
     options = _thin_options(where, options)
     _check_positive(where, "radius", radius)
-    if isinstance(n_sides, bool) or not isinstance(n_sides, (int, np.integer)) or n_sides < 3:
-        raise ValueError(f"{where}: n_sides = {n_sides!r} is invalid: need an integer >= 3")
+    if n_sides is not None and (isinstance(n_sides, bool) or not isinstance(n_sides, (int, np.integer))
+                                or n_sides < 3):
+        raise ValueError(f"{where}: n_sides = {n_sides!r} is invalid: need an integer >= 3, or none for "
+                         "the circle")
     _check_laminate(where, "laminate", laminate)
-    phi = 0.5 * np.pi - 2.0 * np.pi * np.arange(n_sides) / n_sides
+    n = 4 if n_sides is None else int(n_sides)
+    phi = 0.5 * np.pi - 2.0 * np.pi * np.arange(n) / n
     R = jnp.asarray(radius, dtype=float)
     pts = R * jnp.asarray(np.stack([np.cos(phi), np.sin(phi)], axis=-1))
-    return ThinWalledSection(pts, jnp.roll(pts, -1, axis=0), laminate, closed=True, **options)
+    sweep = None if n_sides is not None else jnp.full(4, 0.5 * np.pi)
+    return ThinWalledSection(pts, jnp.roll(pts, -1, axis=0), laminate, closed=True, sweep=sweep, **options)
 
 
 def _open_laminates(where, laminate, flange, web):

@@ -415,7 +415,7 @@ def _build_section(s: FrozenDict, p: dict, mats: dict, lams: dict):
     if shape == "polygon":
         names = s["laminates"]
         laminates = lams[names] if isinstance(names, str) else [lams[n] for n in names]
-        return _sections.polygon(p["points"], laminates, s.get("closed", False), **kw)
+        return _sections.polygon(p["points"], laminates, s.get("closed", False), sweeps=p.get("sweeps"), **kw)
     if shape == "rectangle":
         kw = {"solid_torsion": s["solid_torsion"]} if "solid_torsion" in s else {}
         return _sections.rectangle(p["width"], p["height"], mats[s["material"]], **kw)

@@ -361,10 +361,13 @@ SCHEMA = (
                   _WIDTH, _HEIGHT, _LAMINATE_ALL,
                   Key("walls", "table", "Laminates of single walls.", table=_WALLS)) + _THIN,
                   required=("width", "height")),
-              Variant("tube", "A circular tube, approximated by a regular polygon of flat walls.", keys=(
+              Variant("tube", "A circular tube: four quarter-circle walls (exact), or a regular polygon "
+                      "of flat walls (`n_sides`).", keys=(
                   Key("radius", doc="Midline radius.", **_LENGTH),
                   Key("laminate", "ref", "The laminate of the wall.", ref="laminates"),
-                  Key("n_sides", "int", "Number of flat walls.", lo=3, hi=10_000, default=64)) + _THIN,
+                  Key("n_sides", "int", "Number of flat walls of an inscribed regular polygon instead of the "
+                      "circle (its stiffnesses converge to the circle's like 1/n²).", lo=3, hi=10_000,
+                      default="the circle")) + _THIN,
                   required=("radius", "laminate")),
               Variant("I", "An open I-section: two flanges of `width` and a web of `height`.", keys=(
                   _WIDTH, _HEIGHT, _LAMINATE_ALL,
@@ -377,13 +380,17 @@ SCHEMA = (
                   Key("flange", "ref", "Laminate of both flanges.", ref="laminates"),
                   Key("web", "ref", "Laminate of the web.", ref="laminates")) + _THIN,
                   required=("width", "height")),
-              Variant("polygon", "Flat walls between consecutive midline points.", keys=(
+              Variant("polygon", "Walls between consecutive midline points, flat or circular arcs.", keys=(
                   Key("points", "array", "Midline points [xi2, xi3] of the walls.", unit="m",
                       shape=(None, 2), numeric=True),
                   Key("laminates", "ref_or_refs", "One laminate for all walls or one per wall.",
                       ref="laminates"),
                   Key("closed", "bool", "The last point connects to the first (a repeated closing "
-                      "point is dropped).", default=False)) + _THIN,
+                      "point is dropped).", default=False),
+                  Key("sweeps", "array", "Per wall, the angle by which its tangent turns clockwise (E1 "
+                      "toward the viewer) from its first point to its second: 0 a flat wall, else a "
+                      "circular arc through both (positive bulges outward on a clockwise cell; |sweep| "
+                      "< 360).", unit="deg", shape=(None,), numeric=True, default="all flat")) + _THIN,
                   required=("points", "laminates")),
               Variant("rectangle", "A solid isotropic rectangle.", keys=(
                   _WIDTH, _HEIGHT,

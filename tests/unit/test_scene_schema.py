@@ -43,7 +43,7 @@ SECTIONS = {
     "I": {"shape": "I", "width": 0.4, "height": 0.6, "flange": "skin", "web": "mixed"},
     "channel": {"shape": "channel", "width": 0.3, "height": 0.6, "laminate": "mixed"},
     "polygon": {"shape": "polygon", "points": [[0.0, 0.5], [0.5, -0.3], [-0.5, -0.3]],
-                "laminates": ["skin", "mixed", "skin"], "closed": True},
+                "laminates": ["skin", "mixed", "skin"], "closed": True, "sweeps": [0.0, 30.0, 0.0]},
     "rectangle": {"shape": "rectangle", "width": 0.01, "height": 0.02, "material": "steel",
                   "solid_torsion": "saint_venant"},
     "matrix": {"shape": "matrix", "stiffness": np.diag(np.arange(1.0, 10.0)).tolist()},

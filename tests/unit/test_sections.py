@@ -116,6 +116,85 @@ def test_isotropic_tube_closed_forms(n, torsion):
     assert rel(D[5, 5], gj) < 1e-10
 
 
+@pytest.mark.parametrize("torsion", ["flow", "warping", "paper"])
+def test_circular_tube_of_arcs_closed_forms(torsion):
+    """The tube of four quarter-circle walls against the circle's closed forms: EA = E e 2πR,
+    EI = E e πR³ + πR D̄11, GJ (Bredt–Batho) = 4(πR²)² G e / 2πR + 2πR G e³/3 (the paper's map:
+    2πR (G e R² + G e³/12))."""
+    R, e = 1.3, 0.02
+    D = check_D(S.tube(R, iso_wall(e), torsion=torsion).stiffness())
+    P, Ge = 2 * np.pi * R, G_ISO * e
+    assert rel(D[0, 0], E_ISO * e * P) < 1e-10
+    ei = E_ISO * e * np.pi * R**3 + np.pi * R * D11_OWN(e)
+    assert rel(D[1, 1], ei) < 1e-10 and rel(D[2, 2], ei) < 1e-10 and abs(D[1, 2]) < 1e-12 * ei
+    gj = P * (Ge * R**2 + G_ISO * e**3 / 12) if torsion == "paper" else \
+        4 * (np.pi * R**2) ** 2 * Ge / P + P * G_ISO * e**3 / 3
+    assert rel(D[5, 5], gj) < 1e-10
+    m, J = S.tube(R, iso_wall(e)).mass()
+    assert rel(m, e * P) < 1e-12 and rel(J[0, 0], e * P * R**2 + P * e**3 / 12) < 1e-10
+
+
+def test_polygonal_tube_tends_to_the_circle_like_one_over_n_squared():
+    R, e = 1.0, 0.01
+    exact = np.asarray(S.tube(R, iso_wall(e)).stiffness())
+    err = {n: np.abs(np.diag(np.asarray(S.tube(R, iso_wall(e), n_sides=n).stiffness()))[[0, 1, 5]]
+                     / np.diag(exact)[[0, 1, 5]] - 1) for n in (32, 64, 128)}
+    print("\npolygonal tube, relative error of EA, EI, GJ:", {n: e.tolist() for n, e in err.items()})
+    for a, b in ((32, 64), (64, 128)):
+        assert np.all((1.9 < np.log2(err[a] / err[b])) & (np.log2(err[a] / err[b]) < 2.1))
+
+
+def test_d_section_of_an_arc_and_a_flat_wall():
+    """A half circle (one arc of 180°) closed by its diameter: Bredt–Batho with A = πR²/2 and the
+    perimeter (π + 2)R; EA; the polygon builder's orientation handling with arcs (the same walls
+    given counter-clockwise, the sweep negated with the reversal)."""
+    R, e = 0.8, 0.01
+    cw = S.polygon([[-R, 0.0], [R, 0.0]], iso_wall(e), closed=True, sweeps=[180.0, 0.0])  # over the top
+    P, A = (np.pi + 2) * R, 0.5 * np.pi * R**2
+    D = check_D(cw.stiffness())
+    assert rel(D[0, 0], E_ISO * e * P) < 1e-10
+    # torsion about the shear centre (the section is not symmetric about E3's normal axis)
+    assert rel(cw.effective()["GJ"], 4 * A**2 * G_ISO * e / P + P * G_ISO * e**3 / 3) < 1e-10
+    # the centroid of the thin D: (arc πR · 2R/π) / P above the diameter
+    assert rel(cw.mass_centre()[1], 2 * R**2 / P) < 1e-12 and abs(cw.mass_centre()[0]) < 1e-14
+    ccw = S.polygon([[R, 0.0], [-R, 0.0]], iso_wall(e), closed=True, sweeps=[-180.0, 0.0])  # over the top
+    np.testing.assert_allclose(ccw.stiffness(), D, rtol=0, atol=1e-11 * np.max(np.abs(D)))
+    with pytest.raises(ValueError, match="below a full turn"):
+        S.polygon([[-R, 0.0], [R, 0.0]], iso_wall(e), closed=True, sweeps=[360.0, 0.0])
+
+
+def test_curved_walls_are_differentiable_in_sweep_radius_and_ply_angles():
+    """Gradients of GJ and EI of curved sections against central differences: w.r.t. a wall's
+    sweep (through 0: a straight wall), the tube radius, and the ply angles of a composite tube."""
+    pts = np.array([[-0.5, 0.3], [0.5, 0.3], [0.5, -0.3], [-0.5, -0.3]])
+
+    def box_with_arc(sw):  # the top wall bulges by sw degrees
+        sec = S.polygon(pts, lam_B([30, -30, 0, 90]), closed=True, sweeps=jnp.stack([sw, 0.0, 0.0, 0.0]))
+        D = sec.stiffness()
+        return jnp.stack([D[5, 5], D[1, 1], D[1, 5]])
+
+    for sw0 in (0.0, 40.0):
+        g = np.asarray(jax.jacfwd(box_with_arc)(jnp.asarray(sw0)))
+        h = 1e-3
+        fd = (np.asarray(box_with_arc(jnp.asarray(sw0 + h)))
+              - np.asarray(box_with_arc(jnp.asarray(sw0 - h)))) / (2 * h)
+        np.testing.assert_allclose(g, fd, rtol=1e-5)
+        assert np.all(np.isfinite(g)) and abs(g[0]) > 0
+    straight = np.asarray(S.polygon(pts, lam_B([30, -30, 0, 90]), closed=True).stiffness())
+    np.testing.assert_allclose(box_with_arc(jnp.asarray(1e-9))[0], straight[5, 5], rtol=1e-9)
+
+    def tube(x):
+        D = S.tube(x[0], Laminate.from_angles(MAT_B, x[1:], 0.01)).stiffness()
+        return jnp.stack([D[5, 5], D[0, 5], D[1, 1]])
+
+    x0 = jnp.array([0.7, 20.0, -35.0, 50.0])
+    J = np.asarray(jax.jacrev(tube)(x0))
+    for i, h in enumerate((1e-6, 1e-3, 1e-3, 1e-3)):
+        e = jnp.zeros(4).at[i].set(h)
+        fd = (np.asarray(tube(x0 + e)) - np.asarray(tube(x0 - e))) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-5, atol=1e-9 * np.max(np.abs(fd)))
+
+
 @pytest.mark.parametrize("shape", ["I", "channel"])
 @pytest.mark.parametrize("torsion", ["flow", "warping"])
 def test_open_sections_closed_forms(shape, torsion):
@@ -421,7 +500,8 @@ def test_polygon_orientation_translation_and_wall_order():
     sec = S.polygon(ccw, lams_ccw, closed=True)
     np.testing.assert_allclose(sec.stiffness(), D, rtol=0, atol=1e-10 * np.max(np.abs(D)))
     np.testing.assert_allclose(sec.mass_centre(), ref.mass_centre() + shift, atol=1e-12)
-    np.testing.assert_allclose(sec.mass()[1], ref.mass()[1], rtol=1e-12)
+    J = np.asarray(ref.mass()[1])
+    np.testing.assert_allclose(sec.mass()[1], J, rtol=1e-12, atol=1e-14 * np.max(np.abs(J)))
     # a repeated closing point is accepted; the raw constructor refuses a counter-clockwise cell
     sec2 = S.polygon(np.vstack([ccw, ccw[:1]]), lams_ccw, closed=True)
     np.testing.assert_allclose(sec2.stiffness(), D, rtol=0, atol=1e-10 * np.max(np.abs(D)))
@@ -652,7 +732,8 @@ def test_vmap_over_layups_equals_loop_and_jit():
     loop = [props(a) for a in batch]  # eager loop
     Dl = np.stack([np.asarray(x[0]) for x in loop])
     np.testing.assert_allclose(Dv, Dl, rtol=1e-12, atol=1e-12 * np.max(np.abs(Dl)))
-    np.testing.assert_allclose(Jv, np.stack([x[1] for x in loop]), rtol=1e-12)
+    Jl = np.stack([x[1] for x in loop])
+    np.testing.assert_allclose(Jv, Jl, rtol=1e-12, atol=1e-14 * np.max(np.abs(Jl)))
     np.testing.assert_allclose(GJv, [float(x[2]) for x in loop], rtol=1e-11)
     for D in Dv[:10]:
         check_D(D, rtol=1e-11)

@@ -130,15 +130,23 @@ def test_tip_force_gives_Mc_over_I_at_the_root_through_the_beam_solver():
 
 
 def test_isotropic_tube_in_torsion_carries_the_bredt_shear_flow():
-    """A closed isotropic 64-gon tube (R = 0.5, e = 0.01) under a torque T: the mid-plane shear stress
-    is T_B / (2 A_m e), T_B = T · GJ_B / GJ the part carried by the closed cell (Bredt–Batho
-    GJ_B = 4 A_m² G e / perimeter, GJ = GJ_B + perimeter G e³ / 3); the faces add ∓ G e κ1."""
+    """A closed isotropic tube (R = 0.5, e = 0.01; the circle of four arcs and a 64-gon) under a
+    torque T: the mid-plane shear stress is T_B / (2 A_m e) at every recovery point, T_B = T · GJ_B /
+    GJ the part carried by the closed cell (Bredt–Batho GJ_B = 4 A_m² G e / perimeter, GJ = GJ_B +
+    perimeter G e³ / 3); the faces add ∓ G e κ1."""
+    for n_sides in (None, 64):
+        _tube_in_torsion(n_sides)
+
+
+def _tube_in_torsion(n_sides):
     E, nu, R, e, T = 70e9, 0.3, 0.5, 0.01, 1e5
     steel = Isotropic(E, nu, 2700.0)
-    tube = sections.tube(R, Laminate.from_angles(steel, [0.0], e))
-    n_sides = tube.n_walls
-    A = 0.5 * n_sides * R**2 * np.sin(2 * np.pi / n_sides)
-    per = n_sides * 2 * R * np.sin(np.pi / n_sides)
+    tube = sections.tube(R, Laminate.from_angles(steel, [0.0], e), n_sides=n_sides)
+    if n_sides is None:  # the circle
+        A, per = np.pi * R**2, 2 * np.pi * R
+    else:
+        A = 0.5 * n_sides * R**2 * np.sin(2 * np.pi / n_sides)
+        per = n_sides * 2 * R * np.sin(np.pi / n_sides)
     G = E / (2 * (1 + nu))
     GJ_B = 4 * A**2 * G * e / per
     GJ = GJ_B + per * G * e**3 / 3
