@@ -7,7 +7,10 @@ Workload: a single-cell box (b = h = 1, docs/formulation.md §9 set B E-glass/ep
 * ``value``: 𝔻 (9,9) per layup;
 * ``jacobian``: 𝔻 and its full derivative d𝔻/d(angles), (9,9,16) per layup (``jax.jacfwd``);
 * ``grad_GJ``: the reverse-mode gradient of one scalar, ``GJ = 1/(𝔻_6^{-1})_55``, w.r.t. the 16
-  angles.
+  angles;
+* ``tube``: 𝔻 of a curved section of the same walls, a circular tube (R = 0.5) of four quarter-arc
+  walls, each integrated with ``sections.ARC_POINTS`` Gauss points instead of 3 (the cost of
+  curved walls).
 
 It prints the compile time (wall and process-CPU seconds of ``jit(...).lower(...).compile()``) and
 the time per layup after compilation (minimum over repeats of the wall and of the process-CPU time;
@@ -47,6 +50,14 @@ def box_stiffness(angles):
     return sections.box(1.0, 1.0, walls=dict(zip(WALLS, lams))).stiffness()
 
 
+def tube_stiffness(angles):
+    """𝔻 (9,9) of a tube of radius 0.5 whose four quarter-arc walls carry the same laminates."""
+    lams = [Laminate.from_angles(MAT_B, angles[w], 0.025) for w in range(4)]
+    pts = 0.5 * jnp.array([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])
+    return sections.ThinWalledSection(pts, jnp.roll(pts, -1, axis=0), tuple(lams), closed=True,
+                                      sweep=jnp.full(4, 0.5 * jnp.pi)).stiffness()
+
+
 def box_GJ(angles):
     D6 = box_stiffness(angles)[:6, :6]
     return 1.0 / jnp.linalg.inv(D6)[5, 5]
@@ -56,6 +67,7 @@ KERNELS = {
     "value": jax.vmap(box_stiffness),
     "jacobian": jax.vmap(lambda a: (box_stiffness(a), jax.jacfwd(box_stiffness)(a))),
     "grad_GJ": jax.vmap(jax.grad(box_GJ)),
+    "tube": jax.vmap(tube_stiffness),
 }
 
 
@@ -103,8 +115,8 @@ def main():
                   f"{1e6 * t['wall'] / n:15.2f} {1e6 * t['cpu'] / n:14.2f}", flush=True)
 
     out = dict(
-        question="section stiffness (flow theory, 4x4-ply box) and its ply-angle derivatives: "
-        "compile time and time per layup, vmap + jit",
+        question="section stiffness (flow theory, 4x4-ply box; a tube of four arcs) and its ply-angle "
+        "derivatives: compile time and time per layup, vmap + jit",
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      cpu_count=os.cpu_count(), jax=jax.__version__, backend=jax.default_backend(),
                      beamjax=beamjax.__version__),
