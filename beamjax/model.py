@@ -147,9 +147,9 @@ def element_turns(triads, theta):
     second: the rotation between ``Λ(θ_a) E_a`` and ``Λ(θ_b) E_b`` of consecutive nodes of a beam.
 
     The element interpolates its directors linearly between its nodes, so its error in the
-    response grows like ``α²/6`` with this angle α (a roll-up into a full circle: 2.7 % tip
-    error at α = 2π/16, estimate 2.6 %; docs/validation.md), and beyond about 60° per element the
-    interpolation cannot follow the curvature at all.
+    response grows like ``α²/6`` with this angle α (a roll-up into a full circle by 16 elements:
+    α = 23°, tip error 2.73 % of the length, estimate 2.70 %; docs/validation.md), and beyond about
+    60° per element the interpolation cannot follow the curvature at all.
 
     Args:
         triads: (n, 3, 3) reference triads ``[E1 E2 E3]`` (columns) of the beam's nodes.

@@ -37,8 +37,8 @@ import numpy as np
 
 from .element import element_strains
 from .laminate import Laminate, abd, ply_interfaces, qbar_shear, total_thickness
-from .sections import (ThinWalledSection, _contour, contour_points, flow_terms, flow_wall_matrix, strain_map,
-                       torsion_column)
+from .sections import (ThinWalledSection, contour_points, contour_quadrature, flow_terms, flow_wall_matrix,
+                       strain_map, torsion_column)
 
 __all__ = ["PlyRecovery", "FAILURE_CRITERIA", "recover", "failure_index", "strength_ratio",
            "section_failure", "element_strains_of", "RECOVERY_POINTS"]
@@ -83,12 +83,12 @@ class PlyRecovery(eqx.Module):
 
 
 def _wall_frames(section: ThinWalledSection):
-    """The contour relative to the mass centre (the pole of 𝔻, `_contour`), the recovery points
-    and their tangents (W, P, 2) and the mass centre."""
+    """The contour relative to the mass centre (the pole of 𝔻; `contour_quadrature`), the recovery
+    points and their tangents (W, P, 2) and the mass centre."""
     c = section.mass_centre()
     start, end = section.start - c, section.end - c
     xi, t, _ = contour_points(start, end, section.sweep, jnp.asarray(RECOVERY_POINTS, start.dtype))
-    return _contour(start, end, section.sweep, section.curved), t, xi, c
+    return contour_quadrature(start, end, section.sweep, section.curved), t, xi, c
 
 
 def _membrane_state(section: ThinWalledSection, eps):

@@ -126,6 +126,7 @@ __all__ = [
     "torsion_column",
     "wall_geometry",
     "contour_points",
+    "contour_quadrature",
     "ARC_POINTS",
     "TORSION_OPTIONS",
     "SOLID_TORSION_OPTIONS",
@@ -338,7 +339,7 @@ def contour_points(start, end, sweep, u):
     return xi, t, L
 
 
-def _contour(start, end, sweep, curved: bool) -> dict:
+def contour_quadrature(start, end, sweep, curved: bool) -> dict:
     """The quadrature of a contour: Gauss points ``xi`` (W,P,2), tangents ``t`` and normals ``nu``
     (W,P,2), weights ``w`` (W,P) (ds), arc lengths ``L`` (W,) and the signed enclosed area
     ``area = ½ ∮ r_n ds`` (negative when clockwise; meaningful for a closed contour). Straight
@@ -384,7 +385,7 @@ def torsion_column(xi, t, C, L, area, closed: bool, torsion: str) -> jax.Array:
     ``(r_n, r_t, -1)`` for ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of a closed cell
     (0 for open walls) for ``"warping"``; ``(r_n, 0, -2)`` for ``"flow"``, which keeps r_n in the
     γ_xs row (F14a). ``r_n = ξ2 t3 - ξ3 t2`` (constant along a straight wall); ``L`` (W,) the
-    wall lengths and ``area`` the signed enclosed area (`_contour`) give ψ."""
+    wall lengths and ``area`` the signed enclosed area (`contour_quadrature`) give ψ."""
     r_n = xi[..., 0] * t[..., 1] - xi[..., 1] * t[..., 0]
     ones = jnp.ones(xi.shape[:2], xi.dtype)
     if torsion == "paper":
@@ -400,7 +401,8 @@ def torsion_column(xi, t, C, L, area, closed: bool, torsion: str) -> jax.Array:
 
 
 def _thin_stiffness(geo, C, closed: bool, torsion: str) -> jax.Array:
-    """𝔻 (9,9) of a thin-walled contour whose pole is the origin (`_contour`); C (W,5,5) per wall.
+    """𝔻 (9,9) of a thin-walled contour whose pole is the origin (``geo``: `contour_quadrature`);
+    C (W,5,5) per wall.
 
     ``torsion="paper"``: (F12)-(F13); ``"warping"``: (F14); ``"flow"``: (F14a)-(F14e).
     """
@@ -421,9 +423,9 @@ def _thin_stiffness(geo, C, closed: bool, torsion: str) -> jax.Array:
 
 def flow_terms(geo, C, closed: bool) -> dict:
     """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
-    origin (``geo`` from `_contour`): ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``, zero vectors
-    for an open contour), ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear
-    flow of wall w at a point with tangent t is ``N_xs = q + Ā66_w t · μ``; and ``Psi``
+    origin (``geo`` from `contour_quadrature`): ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``,
+    zero vectors for an open contour), ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so
+    that the shear flow of wall w at a point with tangent t is ``N_xs = q + Ā66_w t · μ``; and ``Psi``
     (W, P, 3, 9), the map to ``o`` at the walls' Gauss points."""
     xi, t, wts, L = geo["xi"], geo["t"], geo["w"], geo["L"]
     F = _strain_fields(xi, t, torsion_column(xi, t, C, L, geo["area"], closed, "flow"))  # (W,P,14)
@@ -466,9 +468,9 @@ def _wall_data(laminates: tuple, hoop: str, shear: str, shear_correction):
 @functools.partial(jax.jit, static_argnums=(5, 6, 7))
 def _thin_properties(start, end, sweep, C, mu, closed: bool, torsion: str, curved: bool) -> dict:
     """𝔻, m, J about the mass centre and the mass centre (input coordinates) of a contour."""
-    m, s, I0 = _thin_mass(_contour(start, end, sweep, curved), mu)
+    m, s, I0 = _thin_mass(contour_quadrature(start, end, sweep, curved), mu)
     c = s / m
-    D = _thin_stiffness(_contour(start - c, end - c, sweep, curved), C, closed, torsion)
+    D = _thin_stiffness(contour_quadrature(start - c, end - c, sweep, curved), C, closed, torsion)
     # parallel-axis shift of I_ab = ∫ρ ξa ξb to the mass centre
     J = _inertia_tensor(I0 - m * jnp.outer(c, c))
     return {"stiffness": D, "mass": m, "inertia": J, "mass_centre": c}
@@ -736,7 +738,7 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
                 f"starts at {a[(w + 1) % W].tolist()}; a closed cell needs end[w] == start[w+1] "
                 "and end[-1] == start[0] (or use closed=False)"
             )
-        area = float(_contour(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
+        area = float(contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
                               bool(np.any(sweep)))["area"])
         if abs(area) <= 1e-12 * size**2:
             raise ValueError(f"{where}: closed=True but the cell encloses no area")
@@ -747,7 +749,7 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
                 "outward. Reverse the walls, or build it with polygon(), which does that"
             )
     if torsion == "flow":
-        t = np.asarray(_contour(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
+        t = np.asarray(contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
                                 bool(np.any(sweep)))["t"]).reshape(-1, 2)
         if np.linalg.matrix_rank(t.T @ t / len(t), tol=1e-10) < 2:
             raise ValueError(
@@ -827,7 +829,8 @@ def polygon(points, laminates, closed: bool = False, sweeps=None, **options) -> 
         sw = concrete_value(sweep)
         if p is not None and sw is not None:
             q = np.roll(p, -1, axis=0)
-            area = float(_contour(jnp.asarray(p), jnp.asarray(q), jnp.asarray(sw), bool(np.any(sw)))["area"])
+            area = float(contour_quadrature(jnp.asarray(p), jnp.asarray(q), jnp.asarray(sw),
+                                            bool(np.any(sw)))["area"])
             if area > 0:  # counter-clockwise: reverse; wall i (p_i -> p_i+1) becomes p_i+1 -> p_i
                 pts = pts[::-1]
                 laminates = laminates[-2::-1] + laminates[-1:]

@@ -314,7 +314,9 @@ class Scene(eqx.Module):
         time steps than :data:`~beamjax.scene.schema.STEP_WARNING`, an estimated memory above
         :data:`~beamjax.scene.checks.MEMORY_WARNING` of ``available`` (bytes; default: this
         machine's), walls too thick for thin-walled theory (e/b above
-        :data:`~beamjax.sections.THIN_WALL_LIMIT`). What cannot run was refused by
+        :data:`~beamjax.sections.THIN_WALL_LIMIT`), a time step longer than
+        1/:data:`~beamjax.model.STEPS_PER_PERIOD` of a beam's first bending period
+        (:func:`~beamjax.model.bending_period`). What cannot run was refused by
         :func:`load_scene` already."""
         out = list(check_size(self.structure, self.params, available)[1])
         if self.analysis_kind == "dynamic" and is_concrete(self.params["analysis"]["dt"]):
