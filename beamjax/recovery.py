@@ -37,8 +37,8 @@ import numpy as np
 
 from .element import element_strains
 from .laminate import Laminate, abd, ply_interfaces, qbar_shear, total_thickness
-from .sections import (ThinWalledSection, contour_points, contour_quadrature, flow_terms, flow_wall_matrix,
-                       strain_map, torsion_column)
+from .sections import (ThinWalledSection, cell_signs, contour_points, contour_quadrature, flow_terms,
+                       flow_wall_matrix, strain_map, torsion_column)
 
 __all__ = ["PlyRecovery", "FAILURE_CRITERIA", "recover", "failure_index", "strength_ratio",
            "section_failure", "element_strains_of", "RECOVERY_POINTS"]
@@ -95,14 +95,17 @@ def _membrane_state(section: ThinWalledSection, eps):
     """(W, P, 4) kept wall strains ``[ε_xx, γ_xs, κ_xx, κ_xs]`` and (W, P) ``γ_xn``."""
     geo, t, xi, _ = _wall_frames(section)
     C = section.wall_matrices()
-    col = torsion_column(xi, t, C, geo["L"], geo["area"], section.closed, section.torsion)
+    col = torsion_column(xi, t, C, geo, section.cells, section.torsion)
     e5 = strain_map(xi, t, col) @ eps  # (W,P,5)
     if section.torsion != "flow":  # [ε_xx, γ_xs, γ_xn, κ_xx, κ_xs] = 𝒯 ε
         return e5[..., jnp.array([0, 1, 3, 4])], e5[..., 2]
     o = e5[..., jnp.array([0, 3, 4])]  # rows 0, 3, 4 are o = Ψ ε
     _, c, a66 = flow_wall_matrix(C)
-    flow = flow_terms(geo, C, section.closed)
-    q = jnp.dot(flow["a"], eps) / flow["phi"] if section.closed else 0.0
+    flow = flow_terms(geo, C, section.cells)
+    q = 0.0  # the cells' shear flows on each wall
+    if section.cells:
+        S = cell_signs(section.cells, section.n_walls)
+        q = (S.T @ jnp.linalg.solve(flow["phi"], flow["a"] @ eps))[:, None]
     mu = flow["M_inv"] @ (flow["G"] @ eps)
     n_xs = q + a66[:, None] * (t @ mu)  # (W, P): constant along each straight wall
     g_xs = (n_xs - jnp.einsum("wa,wpa->wp", c, o)) / a66[:, None]

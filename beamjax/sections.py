@@ -39,18 +39,22 @@ about ``n``), as in :mod:`beamjax.laminate`.
   list and reverses it; the per-wall laminate list is reordered with it, so that **every geometric
   wall keeps the laminate the user gave it** and the laminate is always read in the outward frame.
   ``ThinWalledSection`` itself (the raw constructor) refuses a counter-clockwise cell.
+* Several cells (:func:`cells`, :func:`two_cell_box`): a graph of walls between named points; each
+  wall's ``s`` runs from its ``from`` point to its ``to`` point and nothing is reversed, so the outer
+  walls of a cell listed clockwise have ``ν`` outward. The cells are the graph's independent
+  cycles; walls in none are open branches.
 * Open contours keep the given direction; ``ν`` is the left normal ``(-t3, t2)`` of the direction of
   travel. :func:`I` and :func:`channel` choose directions such that the flange normals point away
   from the section (documented there).
 
 Section theories (``torsion=``)
 -------------------------------
-* ``"flow"`` (default, §3.1, (F14a)-(F14f)): free contour warping with a constant shear flow in a
-  closed cell, ``N_ss = 0`` and ``N_xn = 0`` per wall, Timoshenko shear kept through the
+* ``"flow"`` (default, §3.1, (F14a)-(F14g)): free contour warping with a constant shear flow in
+  each closed cell, ``N_ss = 0`` and ``N_xn = 0`` per wall, Timoshenko shear kept through the
   ``A66``-weighted mean wall shear. Open sections have no closure (torsion only by ``4 D̂66``).
   All walls parallel (e.g. a single flat strip) make the shear matrix ``M`` singular: use
   ``"warping"`` there.
-* ``"warping"`` (F14): the paper's map with St-Venant warping ``ψ`` of a single closed cell
+* ``"warping"`` (F14): the paper's map with St-Venant warping ``ψ`` of the closed cells
   (``ψ = 0`` for open walls), ``r_t -> 0`` and ``κ_xs = -2 κ1``.
 * ``"paper"`` (F12): the paper's map exactly (rigid, unwarped section).
 
@@ -116,6 +120,9 @@ __all__ = [
     "I",
     "channel",
     "polygon",
+    "cells",
+    "two_cell_box",
+    "cell_signs",
     "rectangle",
     "matrix",
     "section_stiffness",
@@ -379,28 +386,48 @@ def _inertia_tensor(second_moment) -> jax.Array:
     )
 
 
-def torsion_column(xi, t, C, L, area, closed: bool, torsion: str) -> jax.Array:
+def cell_signs(cells, n_walls: int) -> np.ndarray:
+    """(C, W) the signs ``σ_cw`` of the walls in each cell: +1 where the cell runs along the wall's
+    direction (start to end), -1 against it, 0 where the wall is not part of the cell; ``cells`` a
+    tuple of cells, each a tuple of ``(wall, ±1)``."""
+    S = np.zeros((len(cells), n_walls))
+    for i, cell in enumerate(cells):
+        for w, sign in cell:
+            S[i, w] = sign
+    return S
+
+
+def _closure(geo, C, cells):
+    """``(S (C,W), Φ (C,C), A (C,))`` of the cells: signs, ``Φ_ij = ∮ σ_i σ_j ds/Ā66`` and the
+    signed areas ``A_i = ½ ∮ σ_i r_n ds`` (negative for a cell that runs clockwise)."""
+    S = cell_signs(cells, C.shape[0])
+    phi = (S * (geo["L"] / C[:, 1, 1])) @ S.T
+    return S, phi, 0.5 * S @ jnp.sum(geo["w"] * geo["r_n"], axis=1)
+
+
+def torsion_column(xi, t, C, geo, cells, torsion: str) -> jax.Array:
     """The ``κ1`` column ``(𝒯_15, 𝒯_25, 𝒯_45)`` of the strain map (F12) at points ``xi`` with
     tangents ``t`` (W, P, 2) on the walls of a contour whose pole is the origin, (W, P, 3):
-    ``(r_n, r_t, -1)`` for ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of a closed cell
-    (0 for open walls) for ``"warping"``; ``(r_n, 0, -2)`` for ``"flow"``, which keeps r_n in the
-    γ_xs row (F14a). ``r_n = ξ2 t3 - ξ3 t2`` (constant along a straight wall); ``L`` (W,) the
-    wall lengths and ``area`` the signed enclosed area (`contour_quadrature`) give ψ."""
+    ``(r_n, r_t, -1)`` for ``torsion="paper"``; ``(ψ, 0, -2)`` with (F14)'s ψ of the closed cells
+    for ``"warping"`` (ψ = Bredt's shear flow of the cells per unit κ1 over Ā66: ``Σ_i σ_i q_i /
+    Ā66`` with ``Φ q = 2A``; 0 for walls in no cell); ``(r_n, 0, -2)`` for ``"flow"``, which keeps
+    r_n in the γ_xs row (F14a). ``r_n = ξ2 t3 - ξ3 t2`` (constant along a straight wall); ``geo``
+    is the contour's `contour_quadrature`, ``cells`` its cells (`ThinWalledSection`)."""
     r_n = xi[..., 0] * t[..., 1] - xi[..., 1] * t[..., 0]
     ones = jnp.ones(xi.shape[:2], xi.dtype)
     if torsion == "paper":
         return jnp.stack([r_n, jnp.sum(xi * t, axis=-1), -ones], axis=-1)
     if torsion == "flow":
         k15 = r_n
-    elif closed:
-        a66 = C[:, 1, 1]
-        k15 = (2.0 * area / (a66 * jnp.sum(L / a66)))[:, None] * ones
+    elif cells:
+        S, phi, area = _closure(geo, C, cells)
+        k15 = (S.T @ jnp.linalg.solve(phi, 2.0 * area) / C[:, 1, 1])[:, None] * ones
     else:
         k15 = 0.0 * ones
     return jnp.stack([k15, 0.0 * ones, -2.0 * ones], axis=-1)
 
 
-def _thin_stiffness(geo, C, closed: bool, torsion: str) -> jax.Array:
+def _thin_stiffness(geo, C, cells, torsion: str) -> jax.Array:
     """𝔻 (9,9) of a thin-walled contour whose pole is the origin (``geo``: `contour_quadrature`);
     C (W,5,5) per wall.
 
@@ -408,27 +435,28 @@ def _thin_stiffness(geo, C, closed: bool, torsion: str) -> jax.Array:
     """
     xi, t, wts = geo["xi"], geo["t"], geo["w"]
     if torsion != "flow":
-        col = torsion_column(xi, t, C, geo["L"], geo["area"], closed, torsion)
+        col = torsion_column(xi, t, C, geo, cells, torsion)
         T = jnp.einsum("wgk,kij->wgij", _strain_fields(xi, t, col), _T_BASIS)  # (W,P,5,9)
         D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, T, C, T)
         return 0.5 * (D + D.T)
 
-    flow = flow_terms(geo, C, closed)
+    flow = flow_terms(geo, C, cells)
     D = jnp.einsum("wg,wgai,wab,wgbj->ij", wts, flow["Psi"], flow_wall_matrix(C)[0], flow["Psi"])
     D = D + flow["G"].T @ flow["M_inv"] @ flow["G"]
-    if closed:
-        D = D + jnp.outer(flow["a"], flow["a"]) / flow["phi"]
+    if cells:
+        D = D + flow["a"].T @ jnp.linalg.solve(flow["phi"], flow["a"])
     return 0.5 * (D + D.T)
 
 
-def flow_terms(geo, C, closed: bool) -> dict:
+def flow_terms(geo, C, cells) -> dict:
     """The shear-flow operators of the flow theory (F14c)-(F14d) of a contour whose pole is the
-    origin (``geo`` from `contour_quadrature`): ``a`` (9,) and ``phi`` (closure: ``q = a·ε/Φ``,
-    zero vectors for an open contour), ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so
-    that the shear flow of wall w at a point with tangent t is ``N_xs = q + Ā66_w t · μ``; and ``Psi``
-    (W, P, 3, 9), the map to ``o`` at the walls' Gauss points."""
-    xi, t, wts, L = geo["xi"], geo["t"], geo["w"], geo["L"]
-    F = _strain_fields(xi, t, torsion_column(xi, t, C, L, geo["area"], closed, "flow"))  # (W,P,14)
+    origin (``geo`` from `contour_quadrature`) and whose closed cells are ``cells``: ``a`` (C, 9)
+    and ``phi`` (C, C) (closure: the cells' shear flows ``q = Φ⁻¹ a ε``; C = 0 for an open
+    contour), ``G`` (2, 9) and ``M_inv`` (2, 2) (``μ = M⁻¹ G ε``), so that the shear flow of wall w
+    at a point with tangent t is ``N_xs = Σ_i σ_iw q_i + Ā66_w t · μ`` (`cell_signs`); and
+    ``Psi`` (W, P, 3, 9), the map to ``o`` at the walls' Gauss points."""
+    xi, t, wts = geo["xi"], geo["t"], geo["w"]
+    F = _strain_fields(xi, t, torsion_column(xi, t, C, geo, cells, "flow"))  # (W,P,14)
     _, c, a66 = flow_wall_matrix(C)
     Psi = jnp.einsum("wgk,kij->wgij", F, _PSI_BASIS)  # (W,P,3,9)
     T1 = jnp.einsum("wgk,kj->wgj", F, _T1_BASIS)  # (W,P,9) γ_xs row: [0,0,0,t2,t3,r_n,0,0,0]
@@ -437,12 +465,12 @@ def flow_terms(geo, C, closed: bool) -> dict:
     G = jnp.einsum("wg,wgk,wgj->kj", wts, t, flux)  # (2,9)
     M_inv = jnp.stack([jnp.stack([M[1, 1], -M[0, 1]]), jnp.stack([-M[0, 1], M[0, 0]])]) / (
         M[0, 0] * M[1, 1] - M[0, 1] ** 2)
-    phi = jnp.sum(L / a66)
-    if closed:
-        a = (jnp.einsum("wg,wgai,wa->i", wts, Psi, c / a66[:, None])
-             + 2.0 * geo["area"] * _E_KAPPA1)
+    if cells:
+        S, phi, area = _closure(geo, C, cells)
+        per_wall = jnp.einsum("wg,wgai,wa->wi", wts, Psi, c / a66[:, None])  # (W, 9)
+        a = S @ per_wall + 2.0 * area[:, None] * _E_KAPPA1
     else:
-        a = jnp.zeros(9, C.dtype)
+        a, phi = jnp.zeros((0, 9), C.dtype), jnp.zeros((0, 0), C.dtype)
     return {"a": a, "phi": phi, "G": G, "M_inv": M_inv, "Psi": Psi}
 
 
@@ -466,11 +494,11 @@ def _wall_data(laminates: tuple, hoop: str, shear: str, shear_correction):
 
 
 @functools.partial(jax.jit, static_argnums=(5, 6, 7))
-def _thin_properties(start, end, sweep, C, mu, closed: bool, torsion: str, curved: bool) -> dict:
+def _thin_properties(start, end, sweep, C, mu, cells: tuple, torsion: str, curved: bool) -> dict:
     """𝔻, m, J about the mass centre and the mass centre (input coordinates) of a contour."""
     m, s, I0 = _thin_mass(contour_quadrature(start, end, sweep, curved), mu)
     c = s / m
-    D = _thin_stiffness(contour_quadrature(start - c, end - c, sweep, curved), C, closed, torsion)
+    D = _thin_stiffness(contour_quadrature(start - c, end - c, sweep, curved), C, cells, torsion)
     # parallel-axis shift of I_ab = ∫ρ ξa ξb to the mass centre
     J = _inertia_tensor(I0 - m * jnp.outer(c, c))
     return {"stiffness": D, "mass": m, "inertia": J, "mass_centre": c}
@@ -578,6 +606,11 @@ class ThinWalledSection(AbstractSection):
         closed: ``True`` for one closed cell: ``end[w] == start[w+1]`` and ``end[-1] == start[0]``,
             traversed clockwise (seen with E1 toward the viewer). Use :func:`polygon` to have a
             counter-clockwise list reversed for you.
+        cells: instead of ``closed``, the closed cells of a graph of walls (:func:`cells`): a
+            tuple of cells, each a tuple of ``(wall, ±1)`` pairs (+1: the cell runs from the wall's
+            start to its end), any basis of the graph's cycles; walls in no cell are open
+            branches. The flow theory gives every cell its own shear flow, fixed by the closure of
+            the warping around it.
         torsion: ``"flow"`` (default, §3.1), ``"warping"`` (F14) or ``"paper"`` (F12).
         hoop, shear, shear_correction: options of :func:`~beamjax.laminate.reduced_wall_matrix`.
         sweep: optional (W,) angle (rad) by which each wall's tangent turns clockwise from start
@@ -593,7 +626,7 @@ class ThinWalledSection(AbstractSection):
     end: jax.Array
     sweep: jax.Array
     laminates: tuple
-    closed: bool = eqx.field(static=True)
+    cells: tuple = eqx.field(static=True)
     curved: bool = eqx.field(static=True)
     torsion: str = eqx.field(static=True)
     hoop: str = eqx.field(static=True)
@@ -611,6 +644,7 @@ class ThinWalledSection(AbstractSection):
         shear: str = "AH55",
         shear_correction=None,
         sweep=None,
+        cells=None,
     ):
         where = "ThinWalledSection"
         start = jnp.asarray(start, dtype=float)
@@ -647,17 +681,22 @@ class ThinWalledSection(AbstractSection):
         if shear_correction is not None:
             _check_positive(where, "shear_correction", shear_correction)
             shear_correction = float(shear_correction)
-        closed = bool(closed)
         curved = sw is None or bool(np.any(sw != 0))
         a, b = concrete_value(start), concrete_value(end)
-        if a is not None and b is not None and sw is not None:
-            _check_contour(where, a, b, sw, closed, torsion)
+        if cells is None:
+            cells = (tuple((w, 1) for w in range(W)),) if closed else ()
+            if a is not None and b is not None and sw is not None:
+                _check_contour(where, a, b, sw, bool(closed), torsion)
+        else:
+            cells = tuple(tuple((int(w), int(sg)) for w, sg in cell) for cell in cells)
+            if a is not None and b is not None and sw is not None:
+                _check_cells(where, a, b, sw, cells, torsion)
         self.start = start
         self.end = end
         self.sweep = sweep
         self.curved = curved
         self.laminates = laminates
-        self.closed = closed
+        self.cells = cells
         self.torsion = torsion
         self.hoop = hoop
         self.shear = shear
@@ -668,6 +707,11 @@ class ThinWalledSection(AbstractSection):
         """Number of walls W (static)."""
         return self.start.shape[0]
 
+    @property
+    def closed(self) -> bool:
+        """Whether the section has a closed cell."""
+        return bool(self.cells)
+
     def wall_matrices(self) -> jax.Array:
         """(W, 5, 5) reduced wall matrices ``C_w`` (F9) with this section's wall options."""
         return self._wall_data()[0]
@@ -677,7 +721,7 @@ class ThinWalledSection(AbstractSection):
 
     def _properties(self) -> dict:
         C, mu = self._wall_data()
-        return _thin_properties(self.start, self.end, self.sweep, C, mu, self.closed, self.torsion,
+        return _thin_properties(self.start, self.end, self.sweep, C, mu, self.cells, self.torsion,
                                 self.curved)
 
     def mass_centre(self) -> jax.Array:
@@ -756,6 +800,30 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
                 f"{where}: torsion='flow' needs walls in at least two directions (its shear matrix "
                 "M is singular when all walls are parallel); use torsion='warping' or 'paper'"
             )
+
+
+def _check_cells(where: str, a, b, sweep, cells, torsion: str) -> None:
+    """Validate the cells of a graph of walls: every cell closes and encloses an area, the cells
+    are independent, and the flow theory's shear matrix is regular."""
+    W = a.shape[0]
+    L = np.linalg.norm(b - a, axis=-1)
+    size = max(float(np.max(np.abs(np.concatenate([a, b])))), float(np.max(L)))
+    for w in np.flatnonzero(L <= 1e-12 * max(size, 1e-300)):
+        raise ValueError(f"{where}: wall {w} from {a[w].tolist()} to {b[w].tolist()} has zero length")
+    S = cell_signs(cells, W)
+    if np.any(np.abs(S @ (b - a)) > 1e-9 * size):
+        raise ValueError(f"{where}: a cell does not close: the walls of each cell must form a loop")
+    if cells and np.linalg.matrix_rank(S) < len(cells):
+        raise ValueError(f"{where}: the cells are not independent (one is a combination of others)")
+    geo = contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep), bool(np.any(sweep)))
+    area = 0.5 * S @ np.asarray(jnp.sum(geo["w"] * geo["r_n"], axis=1))
+    for i in np.flatnonzero(np.abs(area) <= 1e-12 * size**2):
+        raise ValueError(f"{where}: cell {i} encloses no area")
+    if torsion == "flow":
+        t = np.asarray(geo["t"]).reshape(-1, 2)
+        if np.linalg.matrix_rank(t.T @ t / len(t), tol=1e-10) < 2:
+            raise ValueError(f"{where}: torsion='flow' needs walls in at least two directions; use "
+                             "torsion='warping' or 'paper'")
 
 
 _THIN_OPTIONS = ("torsion", "hoop", "shear", "shear_correction")
@@ -839,6 +907,163 @@ def polygon(points, laminates, closed: bool = False, sweeps=None, **options) -> 
     else:
         start, end = pts[:-1], pts[1:]
     return ThinWalledSection(start, end, laminates, closed=closed, sweep=sweep, **options)
+
+
+def _cycle_basis(n_nodes: int, edges) -> tuple:
+    """Independent cycles of a graph (nodes 0..n-1, ``edges`` (u, v) per wall): one per edge that
+    closes a loop of a breadth-first spanning forest, each as ``((wall, ±1), ...)`` in the order of
+    the loop (+1 where the loop runs from the wall's u to its v)."""
+    parent = [None] * n_nodes  # node -> (parent node, wall, sign from the node up to the parent)
+    depth = [-1] * n_nodes
+    tree = set()
+    for root in range(n_nodes):
+        if depth[root] >= 0:
+            continue
+        depth[root], queue = 0, [root]
+        while queue:
+            x = queue.pop(0)
+            for w, (u, v) in enumerate(edges):
+                if w in tree or x not in (u, v):
+                    continue
+                y = v if x == u else u
+                if depth[y] < 0:
+                    depth[y] = depth[x] + 1
+                    parent[y] = (x, w, 1 if (y, x) == (u, v) else -1)
+                    tree.add(w)
+                    queue.append(y)
+
+    def up(x):  # the walls from x up to the root
+        out = []
+        while parent[x] is not None:
+            p, w, sign = parent[x]
+            out.append((x, w, sign))
+            x = p
+        return out
+
+    cycles = []
+    for w, (u, v) in enumerate(edges):
+        if w in tree:
+            continue
+        # the loop u -> v along wall w, then from v back to u through the tree
+        from_v, from_u = up(v), up(u)
+        on_u = {x for x, _, _ in from_u} | {u}
+        rise, lca = [], v
+        for x, ww, sign in from_v:
+            if x in on_u:
+                break
+            rise.append((ww, sign))
+            lca = parent[x][0]
+        if v in on_u:
+            lca, rise = v, []
+        fall = []
+        for x, ww, sign in from_u:
+            if x == lca:
+                break
+            fall.append((ww, -sign))
+        cycles.append(((w, 1),) + tuple(rise) + tuple(reversed(fall)))
+    return tuple(cycles)
+
+
+_CELL_WALL_KEYS = ("from", "to", "laminate", "sweep")
+
+
+def cells(points: Mapping, walls: Sequence[Mapping], **options) -> ThinWalledSection:
+    """Thin-walled section of walls between named points: one or several closed cells (spar webs)
+    and open branches (a flap, a stiffener), found from the graph of the walls.
+
+    Args:
+        points: ``{name: (ξ2, ξ3)}`` midline points (differentiable).
+        walls: one mapping per wall: ``"from"``, ``"to"`` (point names), ``"laminate"`` (a
+            :class:`~beamjax.laminate.Laminate`) and optionally ``"sweep"`` (degrees: the wall is
+            a circular arc whose tangent turns clockwise by it, as in :func:`polygon`). The wall's
+            contour tangent ``s`` runs from ``from`` to ``to``, ``n = E1 × s``, its plies from the
+            ``-n`` face to the ``+n`` face, angles from E1 toward ``s``: the outer walls of a cell
+            listed clockwise have ``n`` outward, as in :func:`box`.
+        **options: ``torsion``, ``hoop``, ``shear``, ``shear_correction``.
+
+    The cells are the independent cycles of the graph (each wall that closes a loop of a spanning
+    tree gives one); in the flow theory each carries its own constant shear flow, fixed by the
+    closure of the warping around it, so that torsion follows the multi-cell Bredt–Batho formula
+    (docs/formulation.md §3.1). Any basis of the cycles gives the same 𝔻.
+    """
+    where = "cells"
+    options = _thin_options(where, options)
+    if not isinstance(points, Mapping) or not points:
+        raise ValueError(f"{where}: points must be a non-empty mapping {{name: (xi2, xi3)}}")
+    names = list(points)
+    index = {name: i for i, name in enumerate(names)}
+    coords = {name: jnp.asarray(points[name], dtype=float) for name in names}
+    for name, x in coords.items():
+        if x.shape != (2,):
+            raise ValueError(f"{where}: points[{name!r}] must be (xi2, xi3), got shape {x.shape}")
+    if isinstance(walls, Mapping) or not isinstance(walls, Sequence) or not walls:
+        raise ValueError(f"{where}: walls must be a non-empty list of {{from, to, laminate}} mappings")
+    starts, ends, lams, sweeps, edges = [], [], [], [], []
+    for i, wall in enumerate(walls):
+        bad = sorted(set(wall) - set(_CELL_WALL_KEYS))
+        if bad:
+            raise ValueError(f"{where}: walls[{i}] has unknown key(s) {bad}; valid keys: "
+                             + ", ".join(_CELL_WALL_KEYS))
+        for key in ("from", "to", "laminate"):
+            if key not in wall:
+                raise ValueError(f"{where}: walls[{i}] needs {key!r}")
+        for key in ("from", "to"):
+            if wall[key] not in index:
+                raise ValueError(f"{where}: walls[{i}].{key} = {wall[key]!r} is not a point; points: "
+                                 + ", ".join(map(repr, names)))
+        if wall["from"] == wall["to"]:
+            raise ValueError(f"{where}: walls[{i}] runs from {wall['from']!r} to itself")
+        _check_laminate(where, f"walls[{i}].laminate", wall["laminate"])
+        starts.append(coords[wall["from"]])
+        ends.append(coords[wall["to"]])
+        lams.append(wall["laminate"])
+        sweeps.append(jnp.asarray(wall.get("sweep", 0.0), dtype=float))
+        edges.append((index[wall["from"]], index[wall["to"]]))
+    return ThinWalledSection(jnp.stack(starts), jnp.stack(ends), tuple(lams),
+                             sweep=jnp.deg2rad(jnp.stack(sweeps)), cells=_cycle_basis(len(names), edges),
+                             **options)
+
+
+_TWO_CELL_WALLS = ("top_left", "top_right", "right", "bottom_right", "bottom_left", "left", "web")
+
+
+def two_cell_box(width, height, web_at, laminate=None, walls: Mapping | None = None,
+                 **options) -> ThinWalledSection:
+    """Rectangular box of two cells: a :func:`box` with a vertical spar web at ``ξ2 = web_at``.
+
+    Args:
+        width, height: midline width ``b`` (E2) and height ``h`` (E3), > 0.
+        web_at: ``ξ2`` of the web's midline, ``-b/2 < web_at < b/2``.
+        laminate: one Laminate for every wall (and the default for walls missing from ``walls``).
+        walls: laminates by wall name: ``top_left``, ``top_right`` (the top skin left and right of
+            the web), ``right``, ``bottom_right``, ``bottom_left``, ``left`` (clockwise, ``n``
+            outward, as in :func:`box`) and ``web`` (from top to bottom: ``s = -E3``, ``n = +E2``,
+            toward the right cell).
+        **options: ``torsion``, ``hoop``, ``shear``, ``shear_correction``.
+    """
+    where = "two_cell_box"
+    _check_positive(where, "width", width)
+    _check_positive(where, "height", height)
+    walls = dict(walls or {})
+    bad = sorted(set(walls) - set(_TWO_CELL_WALLS))
+    if bad:
+        raise ValueError(f"{where}: unknown wall name(s) {bad} in walls; valid names: {_TWO_CELL_WALLS}")
+    b2, h2 = 0.5 * jnp.asarray(width, dtype=float), 0.5 * jnp.asarray(height, dtype=float)
+    x = jnp.asarray(web_at, dtype=float)
+    xv, bv = concrete_value(x), concrete_value(b2)
+    if xv is not None and bv is not None and not -bv < xv < bv:
+        raise ValueError(f"{where}: web_at = {float(xv)!r} is invalid: need -width/2 < web_at < width/2")
+    pts = {"TL": jnp.stack([-b2, h2]), "TW": jnp.stack([x, h2]), "TR": jnp.stack([b2, h2]),
+           "BR": jnp.stack([b2, -h2]), "BW": jnp.stack([x, -h2]), "BL": jnp.stack([-b2, -h2])}
+    ends = dict(zip(_TWO_CELL_WALLS, [("TL", "TW"), ("TW", "TR"), ("TR", "BR"), ("BR", "BW"),
+                                      ("BW", "BL"), ("BL", "TL"), ("TW", "BW")]))
+    out = []
+    for name in _TWO_CELL_WALLS:
+        lam = walls.get(name, laminate)
+        if lam is None:
+            raise ValueError(f"{where}: no laminate for the {name} wall; give laminate= or walls['{name}']")
+        out.append({"from": ends[name][0], "to": ends[name][1], "laminate": lam})
+    return cells(pts, out, **options)
 
 
 def box(width, height, laminate=None, walls: Mapping | None = None, **options) -> ThinWalledSection:

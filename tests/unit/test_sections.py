@@ -195,6 +195,102 @@ def test_curved_walls_are_differentiable_in_sweep_radius_and_ply_angles():
         np.testing.assert_allclose(J[:, i], fd, rtol=1e-5, atol=1e-9 * np.max(np.abs(fd)))
 
 
+def multi_cell_bredt(widths, h, e):
+    """Isotropic boxes of cells side by side (widths along E2, height h, walls e): the multi-cell
+    Bredt–Batho GJ = 4 Aᵀ Φ⁻¹ A (Φ_ii the cell's perimeter, Φ_i,i+1 = -h the shared web, over
+    G e) plus the St-Venant term G e³/3 of every wall, and the total wall length."""
+    A = np.array([w * h for w in widths])
+    n = len(widths)
+    Phi = np.diag([2 * w + 2 * h for w in widths]) - h * (np.eye(n, k=1) + np.eye(n, k=-1))
+    total = 2 * sum(widths) + (n + 1) * h
+    return 4 * A @ np.linalg.solve(Phi / (G_ISO * e), A) + G_ISO * total * e**3 / 3, total
+
+
+@pytest.mark.parametrize("torsion", ["flow", "warping"])
+def test_two_cell_box_closed_forms(torsion):
+    """An isotropic two-cell box (b = 1, h = 0.6, the web off-centre at ξ2 = 0.1): EA, EI2 and the
+    multi-cell Bredt–Batho GJ (about the shear centre: `effective`) to 1e-10."""
+    b, h, x, e = 1.0, 0.6, 0.1, 0.01
+    sec = S.two_cell_box(b, h, x, iso_wall(e), torsion=torsion)
+    assert len(sec.cells) == 2 and sec.closed
+    D = check_D(sec.stiffness())
+    gj, total = multi_cell_bredt([x + b / 2, b / 2 - x], h, e)
+    assert rel(D[0, 0], E_ISO * e * total) < 1e-10
+    ei2 = E_ISO * e * (2 * b * (h / 2) ** 2 + 3 * h**3 / 12) + 2 * b * D11_OWN(e)
+    assert rel(D[1, 1], ei2) < 1e-10
+    assert rel(sec.effective()["GJ"], gj) < 1e-10
+    # the web carries torsion: the single box of the same outline is 6.6 % less stiff (q1 ≠ q2)
+    assert sec.effective()["GJ"] > S.box(b, h, iso_wall(e), torsion=torsion).effective()["GJ"]
+
+
+def test_three_cells_from_a_graph_of_named_points():
+    """Three cells side by side from `cells` (walls in no particular order, webs pointing down or
+    up): multi-cell Bredt–Batho GJ with the 3×3 Φ, and EA."""
+    h, e, xs = 0.5, 0.02, [-0.6, -0.1, 0.2, 0.6]
+    lam = iso_wall(e)
+    pts = {**{f"T{i}": (x, h / 2) for i, x in enumerate(xs)},
+           **{f"B{i}": (x, -h / 2) for i, x in enumerate(xs)}}
+    walls = ([{"from": f"T{i}", "to": f"T{i + 1}", "laminate": lam} for i in range(3)]
+             + [{"from": f"B{i + 1}", "to": f"B{i}", "laminate": lam} for i in range(3)]
+             + [{"from": "B0", "to": "T0", "laminate": lam}, {"from": "T3", "to": "B3", "laminate": lam},
+                {"from": "T1", "to": "B1", "laminate": lam}, {"from": "B2", "to": "T2", "laminate": lam}])
+    sec = S.cells(pts, walls[::-1])
+    assert len(sec.cells) == 3
+    gj, total = multi_cell_bredt(np.diff(xs), h, e)
+    assert rel(sec.effective()["GJ"], gj) < 1e-10
+    assert rel(sec.stiffness()[0, 0], E_ISO * e * total) < 1e-10
+
+
+def test_cells_of_one_loop_equal_box_and_a_vanishing_web_gives_the_single_cell():
+    lams = [lam_B([30] * 4), lam_B([-30] * 4), lam_B([45, -45, 0, 0]), lam_B([0, 90, 0, 10], 0.03)]
+    ref = S.box(1.2, 0.8, walls=dict(zip(("top", "right", "bottom", "left"), lams)))
+    pts = {"a": (-0.6, 0.4), "b": (0.6, 0.4), "c": (0.6, -0.4), "d": (-0.6, -0.4)}
+    walls = [{"from": f, "to": t, "laminate": lam} for (f, t), lam in zip(["ab", "bc", "cd", "da"], lams)]
+    one = S.cells(pts, [walls[2], walls[0], walls[3], walls[1]])  # clockwise walls, any order
+    D = check_D(ref.stiffness())
+    np.testing.assert_allclose(one.stiffness(), D, rtol=0, atol=1e-12 * np.max(np.abs(D)))
+    # a web of vanishing thickness (1e-6 of the skins): the two-cell box tends to the one-cell one
+    thin = S.two_cell_box(1.2, 0.8, 0.2, walls={"top_left": lams[0], "top_right": lams[0], "right": lams[1],
+                                                "bottom_right": lams[2], "bottom_left": lams[2],
+                                                "left": lams[3], "web": lam_B([0] * 4, 0.025e-6)})
+    np.testing.assert_allclose(thin.stiffness()[:6, :6], D[:6, :6], rtol=0, atol=1e-5 * np.max(np.abs(D)))
+    # an open branch (a flat stub at the top right corner) adds its own wall: E e L to EA
+    iso = [{**w, "laminate": iso_wall(0.01)} for w in walls]
+    stub = S.cells({**pts, "s": (0.9, 0.4)}, iso + [{"from": "b", "to": "s", "laminate": iso_wall(0.01)}])
+    assert len(stub.cells) == 1
+    assert rel(stub.stiffness()[0, 0] - S.cells(pts, iso).stiffness()[0, 0], E_ISO * 0.01 * 0.3) < 1e-10
+
+
+def test_cells_are_differentiable_in_the_web_position_and_its_plies():
+    def f(x):
+        sec = S.two_cell_box(1.0, 0.6, x[0], walls={"web": Laminate.from_angles(MAT_B, x[1:], 0.02)},
+                             laminate=lam_B([30, -30, 0, 90]))
+        D = sec.stiffness()
+        return jnp.stack([D[5, 5], D[1, 5], D[2, 2], sec.effective()["GJ"]])
+
+    x0 = jnp.array([0.15, 20.0, -40.0])
+    J = np.asarray(jax.jacrev(f)(x0))
+    for i, h in enumerate((1e-6, 1e-3, 1e-3)):
+        e = jnp.zeros(3).at[i].set(h)
+        fd = (np.asarray(f(x0 + e)) - np.asarray(f(x0 - e))) / (2 * h)
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-5, atol=1e-9 * np.max(np.abs(fd)))
+
+
+def test_cells_refuse_what_is_not_a_section():
+    lam = iso_wall(0.01)
+    pts = {"a": (0.0, 0.0), "b": (1.0, 0.0), "c": (1.0, 1.0)}
+    for walls, match in [
+        ([{"from": "a", "to": "x", "laminate": lam}], r"walls\[0\].to = 'x' is not a point"),
+        ([{"from": "a", "to": "a", "laminate": lam}], "runs from 'a' to itself"),
+        ([{"from": "a", "to": "b"}], "needs 'laminate'"),
+        ([{"from": "a", "to": "b", "laminate": lam, "web": 1}], "unknown key"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            S.cells(pts, walls)
+    with pytest.raises(ValueError, match="web_at = 0.6 is invalid"):
+        S.two_cell_box(1.0, 0.5, 0.6, lam)
+
+
 @pytest.mark.parametrize("shape", ["I", "channel"])
 @pytest.mark.parametrize("torsion", ["flow", "warping"])
 def test_open_sections_closed_forms(shape, torsion):

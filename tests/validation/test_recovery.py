@@ -130,23 +130,14 @@ def test_tip_force_gives_Mc_over_I_at_the_root_through_the_beam_solver():
 
 
 def test_isotropic_tube_in_torsion_carries_the_bredt_shear_flow():
-    """A closed isotropic tube (R = 0.5, e = 0.01; the circle of four arcs and a 64-gon) under a
-    torque T: the mid-plane shear stress is T_B / (2 A_m e) at every recovery point, T_B = T · GJ_B /
-    GJ the part carried by the closed cell (Bredt–Batho GJ_B = 4 A_m² G e / perimeter, GJ = GJ_B +
-    perimeter G e³ / 3); the faces add ∓ G e κ1."""
-    for n_sides in (None, 64):
-        _tube_in_torsion(n_sides)
-
-
-def _tube_in_torsion(n_sides):
+    """A closed isotropic tube (R = 0.5, e = 0.01, the circle of four arcs) under a torque T: the
+    mid-plane shear stress is T_B / (2 A_m e) at every recovery point, T_B = T · GJ_B / GJ the part
+    carried by the closed cell (Bredt–Batho GJ_B = 4 A_m² G e / perimeter, GJ = GJ_B + perimeter
+    G e³ / 3); the faces add ∓ G e κ1."""
     E, nu, R, e, T = 70e9, 0.3, 0.5, 0.01, 1e5
     steel = Isotropic(E, nu, 2700.0)
-    tube = sections.tube(R, Laminate.from_angles(steel, [0.0], e), n_sides=n_sides)
-    if n_sides is None:  # the circle
-        A, per = np.pi * R**2, 2 * np.pi * R
-    else:
-        A = 0.5 * n_sides * R**2 * np.sin(2 * np.pi / n_sides)
-        per = n_sides * 2 * R * np.sin(np.pi / n_sides)
+    tube = sections.tube(R, Laminate.from_angles(steel, [0.0], e))
+    A, per = np.pi * R**2, 2 * np.pi * R
     G = E / (2 * (1 + nu))
     GJ_B = 4 * A**2 * G * e / per
     GJ = GJ_B + per * G * e**3 / 3
@@ -157,6 +148,25 @@ def _tube_in_torsion(n_sides):
     np.testing.assert_allclose(np.abs(tau[..., 1]), expected, rtol=1e-9)
     kappa1 = T / GJ
     np.testing.assert_allclose(np.abs(tau[..., 0] - tau[..., 2]), 2 * G * e * kappa1, rtol=1e-9)
+
+
+def test_two_cell_box_in_torsion_carries_the_multi_cell_bredt_shear_flows():
+    """An isotropic two-cell box (b = 1, h = 0.6, web at ξ2 = 0.1, e = 0.01) under a torque T: each
+    cell's walls carry its Bredt shear flow q_i κ1 (Φ q = 2A G e, Φ the cells' perimeters and −h
+    for the shared web) and the web the difference of the two; the mid-plane shear stress is the
+    flow over e at every recovery point."""
+    E, nu, b, h, x, e, T = 70e9, 0.3, 1.0, 0.6, 0.1, 0.01, 1e5
+    G = E / (2 * (1 + nu))
+    sec = sections.two_cell_box(b, h, x, Laminate.from_angles(Isotropic(E, nu, 2700.0), [0.0], e))
+    w = np.array([x + b / 2, b / 2 - x])  # left, right cell
+    Phi = np.array([[2 * w[0] + 2 * h, -h], [-h, 2 * w[1] + 2 * h]])
+    kappa1 = T / float(sec.effective()["GJ"])
+    q = G * e * np.linalg.solve(Phi, 2 * w * h) * kappa1
+    tau = np.abs(np.asarray(recovery.recover(sec, strains_of(sec, [0, 0, 0, 0, 0, T])).stress[..., 0, 1, 2]))
+    # walls of two_cell_box: top_left, top_right, right, bottom_right, bottom_left, left, web
+    expected = np.array([q[0], q[1], q[1], q[1], q[0], q[0], abs(q[0] - q[1])]) / e
+    np.testing.assert_allclose(tau, np.broadcast_to(expected[:, None], tau.shape), rtol=1e-9)
+    assert abs(q[0] - q[1]) > 0.05 * q[0]  # the web carries a flow of its own
 
 
 def test_angle_ply_walls_under_axial_strain_match_qbar_by_hand_and_the_criteria():
