@@ -237,6 +237,44 @@ def test_composite_box_cantilever(kind):
             assert abs(th[0] - t_ref[0]) < 0.03 * abs(t_ref[0]), (kind, case, "twist", th[0], t_ref[0])
 
 
+TWO_CELL = shared.DATA / "two_cell_box_cantilever.json"
+_TWO_CELL_WALLS = {"top_left": "TOPL", "top_right": "TOPR", "right": "RIGHT", "bottom_right": "BOTR",
+                   "bottom_left": "BOTL", "left": "LEFT", "web": "WEB"}
+
+
+def test_two_cell_composite_box_cantilever_against_a_shell_model():
+    """The two-cell CAS-like [±30]4 box with a [0]4 web (2 m x 1 m midline, e = 0.1, L = 10 m) of
+    tests/data/two_cell_box_cantilever.json (CalculiX S8R shells, 182k dofs), solved by the beam
+    solver (32 elements, small tip loads): the tip flexibility along each load and the
+    bending–twist couplings within 3 % (the lead-lag force's deflection within 4 %: it is 3.8 %
+    high, the flow theory's uniform-shear stiffness of the walls, docs/formulation.md §3.1)."""
+    ref = json.loads(TWO_CELL.read_text())
+    angles = ref["layup_local_angles_inner_to_outer"]
+    mat = Lamina(38.6e9, 8.27e9, 4.14e9, 0.26, 1800.0, G13=4.14e9, G23=3.0e9)
+    from beamjax.sections import two_cell_box
+
+    sec = two_cell_box(2.0, 1.0, 0.0, walls={k: Laminate.from_angles(mat, angles[v], 0.025)
+                                             for k, v in _TWO_CELL_WALLS.items()})
+    shell = np.array(ref["tip_flexibility_per_unit_load"]["matrix"])
+    ours = np.zeros((6, 6))
+    for k in range(6):
+        load = np.zeros(6)
+        load[k] = 1000.0
+        kind, value = ("force", load[:3]) if k < 3 else ("moment", load[3:])
+        sol = solve_static(cantilever(sec, 10.0, 32, [Load(kind, value, at=("beam", -1))]),
+                           StaticSettings(steps=1))
+        assert sol.status == "success"
+        ours[:, k] = np.asarray(tip(sol)) / 1000.0
+    ratio = ours / shell
+    print("\ntwo-cell box, beam / shell tip flexibility (rows u, θ; columns F, M):")
+    print(np.array2string(ratio, precision=3))
+    diagonal = np.diag(ratio)
+    assert np.all(np.abs(diagonal[[0, 2, 3, 4, 5]] - 1) < 0.03) and abs(diagonal[1] - 1) < 0.04
+    # bending–twist (θx under Fz, Fy; the bending rotations under Mx) and lead-lag–twist couplings
+    for i, j in [(3, 2), (3, 1), (4, 3), (5, 3), (2, 3), (1, 3), (4, 2), (2, 4), (5, 1), (1, 5)]:
+        assert abs(ratio[i, j] - 1) < 0.03, (i, j, ratio[i, j])
+
+
 def test_coupling_signs():
     """CAS: a tip force +z twists the tip negatively (bending–twist); CUS: +x force twists it
     positively (extension–twist); signs from the layups (docs/formulation.md §1, appendix)."""
