@@ -10,7 +10,9 @@ Workload: a single-cell box (b = h = 1, docs/formulation.md §9 set B E-glass/ep
   angles;
 * ``tube``: 𝔻 of a curved section of the same walls, a circular tube (R = 0.5) of four quarter-arc
   walls, each integrated with ``sections.ARC_POINTS`` Gauss points instead of 3 (the cost of
-  curved walls).
+  curved walls);
+* ``two_cell``: 𝔻 of a two-cell box (2 x 1, a spar web at the middle: seven walls, the skins
+  taking the four laminates, the web the first), the multi-cell flow theory.
 
 It prints the compile time (wall and process-CPU seconds of ``jit(...).lower(...).compile()``) and
 the time per layup after compilation (minimum over repeats of the wall and of the process-CPU time;
@@ -58,6 +60,14 @@ def tube_stiffness(angles):
                                       sweep=jnp.full(4, 0.5 * jnp.pi)).stiffness()
 
 
+def two_cell_stiffness(angles):
+    """𝔻 (9,9) of a two-cell box 2 x 1 with a middle web; skins from the four laminates."""
+    top, right, bottom, left = (Laminate.from_angles(MAT_B, angles[w], 0.025) for w in range(4))
+    walls = {"top_left": top, "top_right": top, "right": right, "bottom_right": bottom,
+             "bottom_left": bottom, "left": left, "web": top}
+    return sections.two_cell_box(2.0, 1.0, 0.0, walls=walls).stiffness()
+
+
 def box_GJ(angles):
     D6 = box_stiffness(angles)[:6, :6]
     return 1.0 / jnp.linalg.inv(D6)[5, 5]
@@ -68,6 +78,7 @@ KERNELS = {
     "jacobian": jax.vmap(lambda a: (box_stiffness(a), jax.jacfwd(box_stiffness)(a))),
     "grad_GJ": jax.vmap(jax.grad(box_GJ)),
     "tube": jax.vmap(tube_stiffness),
+    "two_cell": jax.vmap(two_cell_stiffness),
 }
 
 
@@ -115,8 +126,8 @@ def main():
                   f"{1e6 * t['wall'] / n:15.2f} {1e6 * t['cpu'] / n:14.2f}", flush=True)
 
     out = dict(
-        question="section stiffness (flow theory, 4x4-ply box; a tube of four arcs) and its ply-angle "
-        "derivatives: compile time and time per layup, vmap + jit",
+        question="section stiffness (flow theory, 4x4-ply box; a tube of four arcs; a two-cell box) and "
+        "its ply-angle derivatives: compile time and time per layup, vmap + jit",
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      cpu_count=os.cpu_count(), jax=jax.__version__, backend=jax.default_backend(),
                      beamjax=beamjax.__version__),
