@@ -142,7 +142,7 @@ def _transport(E2, t_old, t_new, xp=np):
 TURN_WARNING = math.sqrt(0.06)
 
 
-def element_turns(triads, theta, xp=np):
+def element_turns(triads, theta):
     """The angle (rad) by which each element's current triad turns from its first node to its
     second: the rotation between ``Λ(θ_a) E_a`` and ``Λ(θ_b) E_b`` of consecutive nodes of a beam.
 
@@ -154,25 +154,16 @@ def element_turns(triads, theta, xp=np):
     Args:
         triads: (n, 3, 3) reference triads ``[E1 E2 E3]`` (columns) of the beam's nodes.
         theta: (..., n, 3) total rotation vectors of the nodes.
-        xp: the array module, NumPy by default (the check of a finished solve: no program to
-            compile for each new number of steps) or ``jax.numpy``.
 
     Returns:
         (..., n - 1) angles in [0, π].
     """
-    theta = xp.asarray(theta)
-    t = xp.linalg.norm(theta, axis=-1)[..., None, None]
-    c1 = xp.sinc(t / xp.pi)  # sin t / t and (1 - cos t) / t² = ½ sinc²(t/2): Rodrigues, exact at 0
-    c2 = 0.5 * xp.sinc(t / (2 * xp.pi)) ** 2
-    x, y, z = theta[..., 0], theta[..., 1], theta[..., 2]
-    zero = xp.zeros_like(x)
-    S = xp.stack([xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)], -2)
-    R = (xp.eye(3) + c1 * S + c2 * (S @ S)) @ xp.asarray(triads)
-    rel = xp.einsum("...ji,...jk->...ik", R[..., :-1, :, :], R[..., 1:, :, :])
-    cos = 0.5 * (xp.trace(rel, axis1=-2, axis2=-1) - 1.0)
-    sin = 0.5 * xp.linalg.norm(xp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
-                                         rel[..., 1, 0] - rel[..., 0, 1]], axis=-1), axis=-1)
-    return xp.arctan2(sin, cos)
+    R = jnp.vectorize(exp_map, signature="(3)->(3,3)")(jnp.asarray(theta)) @ jnp.asarray(triads)
+    rel = jnp.einsum("...ji,...jk->...ik", R[..., :-1, :, :], R[..., 1:, :, :])
+    cos = 0.5 * (jnp.trace(rel, axis1=-2, axis2=-1) - 1.0)
+    sin = 0.5 * jnp.linalg.norm(jnp.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
+                                           rel[..., 1, 0] - rel[..., 0, 1]], axis=-1), axis=-1)
+    return jnp.arctan2(sin, cos)
 
 
 #: Fewer time steps than this per period of a beam's first bending mode (`bending_period`)

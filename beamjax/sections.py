@@ -769,6 +769,7 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
             "wall needs two distinct end points"
         )
     W = a.shape[0]
+    geo = contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep), bool(np.any(sweep)))
     if closed:
         if W < (2 if np.any(sweep) else 3):
             raise ValueError(
@@ -782,8 +783,7 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
                 f"starts at {a[(w + 1) % W].tolist()}; a closed cell needs end[w] == start[w+1] "
                 "and end[-1] == start[0] (or use closed=False)"
             )
-        area = float(contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
-                              bool(np.any(sweep)))["area"])
+        area = float(geo["area"])
         if abs(area) <= 1e-12 * size**2:
             raise ValueError(f"{where}: closed=True but the cell encloses no area")
         if area > 0:
@@ -793,8 +793,7 @@ def _check_contour(where: str, a: np.ndarray, b: np.ndarray, sweep: np.ndarray, 
                 "outward. Reverse the walls, or build it with polygon(), which does that"
             )
     if torsion == "flow":
-        t = np.asarray(contour_quadrature(jnp.asarray(a), jnp.asarray(b), jnp.asarray(sweep),
-                                bool(np.any(sweep)))["t"]).reshape(-1, 2)
+        t = np.asarray(geo["t"]).reshape(-1, 2)
         if np.linalg.matrix_rank(t.T @ t / len(t), tol=1e-10) < 2:
             raise ValueError(
                 f"{where}: torsion='flow' needs walls in at least two directions (its shear matrix "
@@ -868,6 +867,9 @@ def polygon(points, laminates, closed: bool = False, sweeps=None, **options) -> 
         pts, p = pts[:-1], p[:-1]
     n = pts.shape[0]
     given = None if sweeps is None else concrete_value(sweeps)
+    if given is not None and not np.all(np.abs(given) < 360.0):
+        raise ValueError(f"{where}: sweeps {given.tolist()} is invalid: each wall's turn must be finite "
+                         "and below a full turn, |sweep| < 360 degrees")
     curved = sweeps is not None and (given is None or bool(np.any(given != 0)))
     need = (2 if curved else 3) if closed else 2  # two points close a cell when a wall is an arc
     if n < need:

@@ -178,7 +178,9 @@ class Scene(eqx.Module):
         them). The split of a polyline's elements over its segments is structure: proportional to
         the segment lengths when the scene was parsed, kept by :meth:`set`.
         """
-        secs = self.sections()
+        return self._beams(self.sections())
+
+    def _beams(self, secs: dict) -> tuple:
         out = []
         for i, s in enumerate(self.structure["beams"]):
             p = self.params["beams"][str(i)]
@@ -319,9 +321,10 @@ class Scene(eqx.Module):
         (:func:`~beamjax.model.bending_period`). What cannot run was refused by
         :func:`load_scene` already."""
         out = list(check_size(self.structure, self.params, available)[1])
+        sections = self.sections()
         if self.analysis_kind == "dynamic" and is_concrete(self.params["analysis"]["dt"]):
             dt = float(self.params["analysis"]["dt"])
-            for beam in self.beams():
+            for beam in self._beams(sections):
                 X = concrete_value(beam.X)
                 if X is None:
                     continue
@@ -334,7 +337,7 @@ class Scene(eqx.Module):
                                f"resolves its flexible motion poorly (a period error of about "
                                f"(ωh)²/12 = {(2 * np.pi * dt / period) ** 2 / 12:.0%} and numerical "
                                f"damping of that mode): a dt of {period / 20:.3g} s or less follows it")
-        for name, section in self.sections().items():
+        for name, section in sections.items():
             ratio = _sections.thickness_ratio(section)
             if ratio is not None and ratio[0] > _sections.THIN_WALL_LIMIT:
                 r, e, b = ratio

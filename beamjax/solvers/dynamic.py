@@ -148,23 +148,25 @@ class DynamicSettings(eqx.Module):
         if not (0 < self.tolerance < 1):
             raise ValueError(f"analysis.tolerance = {self.tolerance!r} is invalid: need 0 < tolerance < 1")
 
+    def _known(self, name: str) -> float:
+        """The leaf ``name`` (t_end or dt) as a Python float: both fix the number of time steps, so
+        they must be concrete when the solve is traced."""
+        x = getattr(self, name)
+        if isinstance(x, jax.core.Tracer):
+            raise ValueError(f"analysis.{name}: the number of time steps round(t_end / dt) must be known "
+                             f"when the solve is traced; {name} is a tracer here (e.g. differentiated, "
+                             f"vmapped or a jit argument): keep {name} a concrete value")
+        return float(np.asarray(x))
+
     @property
     def end_time(self) -> float:
         """``t_end`` as a Python float (it must be concrete: it fixes the number of steps)."""
-        if isinstance(self.t_end, jax.core.Tracer):
-            raise ValueError("analysis.t_end: the end time fixes the number of time steps and must be "
-                             "known when the solve is traced; t_end is a tracer here (e.g. "
-                             "differentiated, vmapped or a jit argument): keep it a concrete value")
-        return float(np.asarray(self.t_end))
+        return self._known("t_end")
 
     @property
     def n_steps(self) -> int:
-        """Number of time steps (needs a concrete dt)."""
-        if isinstance(self.dt, jax.core.Tracer):
-            raise ValueError("analysis.dt: the number of time steps round(t_end / dt) must be known when "
-                             "the solve is traced; dt is a tracer here (e.g. differentiated, vmapped or "
-                             "a jit argument): keep dt a concrete value")
-        return max(1, int(round(self.end_time / float(np.asarray(self.dt)))))
+        """Number of time steps (needs a concrete t_end and dt)."""
+        return max(1, int(round(self.end_time / self._known("dt"))))
 
 
 def alpha_coefficients(rho_inf):
